@@ -1,0 +1,73 @@
+#pragma once
+// 2D Iterative Closest Point (thesis 5.2, eq. 27/28).
+//
+// Convention as Open3D's registration_icp(source, target): the result T maps source
+// points into the target's frame, q ~ T p, so that the accumulation T_acc = T_acc * T of
+// eq. 28 holds when source is the newer scan. Fitness and RMSE are Open3D's: fitness is
+// the fraction of source points that have a target point within max_distance, RMSE the
+// root mean square distance of those correspondences; iteration stops when both change
+// by less than `tolerance` from one iteration to the next.
+#include <cstddef>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "lidarmap/kdtree.hpp"
+#include "lidarmap/se2.hpp"
+#include "lidarmap/types.hpp"
+
+namespace lidarmap {
+
+enum class IcpMethod { PointToPoint, PointToLine };
+enum class RobustKernel { None, Huber, Cauchy, Tukey };
+
+IcpMethod parse_icp_method(const std::string& name);
+RobustKernel parse_robust_kernel(const std::string& name);
+
+struct IcpOptions {
+  double max_distance = 0.04;  ///< m, correspondence gate
+  int max_iterations = 500;
+  double tolerance = 1e-6;  ///< change of fitness and of RMSE (m) that ends the iteration
+  IcpMethod method = IcpMethod::PointToPoint;
+  RobustKernel kernel = RobustKernel::None;
+  double kernel_scale = 0.01;  ///< m, the kernel's scale (Huber's k, Cauchy's c, Tukey's c)
+  /// Keep only this fraction of the closest correspondences in each update (1 = all).
+  double trim_fraction = 1.0;
+};
+
+struct IcpResult {
+  Mat3 transformation = Mat3::Identity();  ///< maps source into the target frame
+  bool converged = false;
+  int iterations = 0;
+  double fitness = 0.0;  ///< fraction of source points with a correspondence
+  double rmse = 0.0;     ///< m, inlier RMSE
+  std::size_t correspondences = 0;
+  /// Estimated covariance of (x, y, theta) in m^2 and rad^2: sigma^2 (J^T J)^-1 at the
+  /// solution, sigma^2 the residual variance. A large diagonal (1e6) when degenerate.
+  Mat3 covariance = Mat3::Identity() * 1e6;
+};
+
+/// Indexes a target scan once (kd-tree, and normals on first point-to-line use) so that
+/// several sources can be aligned to it. align() is const and thread-safe.
+class IcpMatcher {
+ public:
+  explicit IcpMatcher(const PointsRef& target, int normal_neighbors = 6);
+
+  IcpResult align(const PointsRef& source, const Mat3& init, const IcpOptions& options) const;
+
+  const Points2& target() const { return tree_.points(); }
+  /// Unit normals of the target (one per row) estimated from `normal_neighbors`
+  /// neighbours; computed on first use.
+  const Points2& normals() const;
+
+ private:
+  KdTree2 tree_;
+  int normal_neighbors_;
+  mutable std::once_flag normals_once_;
+  mutable Points2 normals_;
+};
+
+/// One-shot ICP: builds a matcher over target and aligns source to it.
+IcpResult icp(const PointsRef& source, const PointsRef& target, const Mat3& init, const IcpOptions& options);
+
+}  // namespace lidarmap

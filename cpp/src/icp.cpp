@@ -1,0 +1,307 @@
+#include "lidarmap/icp.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+namespace lidarmap {
+
+IcpMethod parse_icp_method(const std::string& name) {
+  if (name == "point_to_point") return IcpMethod::PointToPoint;
+  if (name == "point_to_line") return IcpMethod::PointToLine;
+  throw std::invalid_argument("method must be 'point_to_point' or 'point_to_line', got '" + name + "'");
+}
+
+RobustKernel parse_robust_kernel(const std::string& name) {
+  if (name.empty() || name == "none") return RobustKernel::None;
+  if (name == "huber") return RobustKernel::Huber;
+  if (name == "cauchy") return RobustKernel::Cauchy;
+  if (name == "tukey") return RobustKernel::Tukey;
+  throw std::invalid_argument("kernel must be one of 'none', 'huber', 'cauchy', 'tukey', got '" + name + "'");
+}
+
+namespace {
+
+struct Correspondence {
+  std::uint32_t source;
+  std::uint32_t target;
+  double dist2;  // squared Euclidean distance (m^2)
+};
+
+// IRLS weight of a residual r (m) for the kernel.
+double kernel_weight(RobustKernel k, double scale, double r) {
+  const double a = std::abs(r);
+  switch (k) {
+    case RobustKernel::None:
+      return 1.0;
+    case RobustKernel::Huber:
+      return a <= scale ? 1.0 : scale / a;
+    case RobustKernel::Cauchy:
+      return 1.0 / (1.0 + (r * r) / (scale * scale));
+    case RobustKernel::Tukey: {
+      if (a >= scale) return 0.0;
+      const double u = 1.0 - (r * r) / (scale * scale);
+      return u * u;
+    }
+  }
+  return 1.0;
+}
+
+Mat3 make_transform(double x, double y, double theta) { return Pose2(x, y, theta).matrix(); }
+
+class Aligner {
+ public:
+  Aligner(const KdTree2& tree, const Points2* normals, const PointsRef& source, const IcpOptions& opt)
+      : tree_(tree), normals_(normals), source_(source), opt_(opt), max_d2_(opt.max_distance * opt.max_distance) {
+    moved_.resize(source.rows(), 2);
+    corr_.reserve(static_cast<std::size_t>(source.rows()));
+  }
+
+  // Correspondences of the source moved by T; returns (fitness, rmse) as Open3D does.
+  void correspond(const Mat3& T) {
+    const Mat2 R = T.topLeftCorner<2, 2>();
+    const Vec2 t(T(0, 2), T(1, 2));
+    corr_.clear();
+    double err2 = 0.0;
+    for (Eigen::Index i = 0; i < source_.rows(); ++i) {
+      const Vec2 p = R * source_.row(i).transpose() + t;
+      moved_.row(i) = p.transpose();
+      std::uint32_t j;
+      double d2;
+      if (tree_.nearest(p, &j, &d2, max_d2_)) {
+        corr_.push_back({static_cast<std::uint32_t>(i), j, d2});
+        err2 += d2;
+      }
+    }
+    const std::size_t n = corr_.size();
+    fitness_ = source_.rows() > 0 ? static_cast<double>(n) / static_cast<double>(source_.rows()) : 0.0;
+    rmse_ = n > 0 ? std::sqrt(err2 / static_cast<double>(n)) : 0.0;
+  }
+
+  // The correspondences the update uses, after trimming.
+  std::size_t used_count() {
+    std::size_t n = corr_.size();
+    if (opt_.trim_fraction < 1.0 && n > 3) {
+      const std::size_t keep = std::max<std::size_t>(3, static_cast<std::size_t>(std::ceil(opt_.trim_fraction * n)));
+      if (keep < n) {
+        std::nth_element(corr_.begin(), corr_.begin() + static_cast<std::ptrdiff_t>(keep), corr_.end(),
+                         [](const Correspondence& a, const Correspondence& b) { return a.dist2 < b.dist2; });
+        n = keep;
+      }
+    }
+    return n;
+  }
+
+  // Closed-form weighted 2D Kabsch on the current correspondences: the update U that
+  // moves the moved source onto the target (U is applied on the left of T).
+  bool point_to_point_update(Mat3* U) {
+    const std::size_t n = used_count();
+    if (n == 0) return false;
+    double wsum = 0.0;
+    Vec2 mp = Vec2::Zero(), mq = Vec2::Zero();
+    weights_.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      const auto& c = corr_[k];
+      const double w = kernel_weight(opt_.kernel, opt_.kernel_scale, std::sqrt(c.dist2));
+      weights_[k] = w;
+      wsum += w;
+      mp += w * moved_.row(c.source).transpose();
+      mq += w * tree_.points().row(c.target).transpose();
+    }
+    if (wsum <= 0.0) return false;
+    mp /= wsum;
+    mq /= wsum;
+    double sxx = 0, sxy = 0, syx = 0, syy = 0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const auto& c = corr_[k];
+      const Vec2 a = moved_.row(c.source).transpose() - mp;
+      const Vec2 b = tree_.points().row(c.target).transpose() - mq;
+      const double w = weights_[k];
+      sxx += w * a.x() * b.x();
+      sxy += w * a.x() * b.y();
+      syx += w * a.y() * b.x();
+      syy += w * a.y() * b.y();
+    }
+    // The rotation maximising sum w b.(R a): a proper rotation by construction, so no
+    // reflection can arise (the 2D form of the det(R) = +1 guard).
+    const double theta = std::atan2(sxy - syx, sxx + syy);
+    const double c = std::cos(theta), s = std::sin(theta);
+    const Vec2 t = mq - Vec2(c * mp.x() - s * mp.y(), s * mp.x() + c * mp.y());
+    *U = make_transform(t.x(), t.y(), theta);
+    return true;
+  }
+
+  // One Gauss-Newton step of point-to-line on the current correspondences.
+  bool point_to_line_update(Mat3* U) {
+    const std::size_t n = used_count();
+    if (n < 3) return false;
+    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    const Points2& q = tree_.points();
+    for (std::size_t k = 0; k < n; ++k) {
+      const auto& c = corr_[k];
+      const Vec2 p = moved_.row(c.source).transpose();
+      const Vec2 nrm = normals_->row(c.target).transpose();
+      const double r = nrm.dot(p - q.row(c.target).transpose());
+      const Eigen::Vector3d J(nrm.x(), nrm.y(), -nrm.x() * p.y() + nrm.y() * p.x());
+      const double w = kernel_weight(opt_.kernel, opt_.kernel_scale, r);
+      H.noalias() += w * J * J.transpose();
+      g.noalias() += w * J * r;
+    }
+    // A touch of damping keeps a degenerate geometry (a straight wall) solvable.
+    H.diagonal().array() += 1e-9 * std::max(1.0, H.trace());
+    Eigen::LDLT<Eigen::Matrix3d> ldlt(H);
+    if (ldlt.info() != Eigen::Success) return false;
+    const Eigen::Vector3d d = -ldlt.solve(g);
+    if (!d.allFinite()) return false;
+    *U = make_transform(d.x(), d.y(), d.z());
+    return true;
+  }
+
+  // Covariance of (x, y, theta) at T from the final correspondences.
+  Mat3 covariance(const Mat3& T) const {
+    const std::size_t n = corr_.size();
+    Mat3 big = Mat3::Identity() * 1e6;
+    if (n < 3) return big;
+    const Mat2 R = T.topLeftCorner<2, 2>();
+    const Points2& q = tree_.points();
+    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+    double sse = 0.0;
+    std::size_t dof = 0;
+    for (const auto& c : corr_) {
+      const Vec2 rp = R * source_.row(c.source).transpose();  // rotated source, no translation
+      const Vec2 p = moved_.row(c.source).transpose();
+      const Vec2 perp(-rp.y(), rp.x());                      // d(R p)/d theta
+      if (opt_.method == IcpMethod::PointToLine) {
+        const Vec2 nrm = normals_->row(c.target).transpose();
+        const double r = nrm.dot(p - q.row(c.target).transpose());
+        const Eigen::Vector3d J(nrm.x(), nrm.y(), nrm.dot(perp));
+        H.noalias() += J * J.transpose();
+        sse += r * r;
+        dof += 1;
+      } else {
+        Eigen::Matrix<double, 2, 3> J;
+        J << 1, 0, perp.x(), 0, 1, perp.y();
+        H.noalias() += J.transpose() * J;
+        sse += (p - q.row(c.target).transpose()).squaredNorm();
+        dof += 2;
+      }
+    }
+    if (dof <= 3) return big;
+    const double sigma2 = std::max(sse / static_cast<double>(dof - 3), 1e-12);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(H);
+    const Eigen::Vector3d ev = es.eigenvalues();
+    if (!(ev.minCoeff() > 1e-12 * std::max(1.0, ev.maxCoeff()))) {
+      // Unobservable direction (a single wall): report it as unknown, not as certain.
+      Eigen::Vector3d inv;
+      for (int i = 0; i < 3; ++i) inv[i] = ev[i] > 1e-12 * std::max(1.0, ev.maxCoeff()) ? sigma2 / ev[i] : 1e6;
+      return es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+    }
+    Mat3 cov = sigma2 * es.eigenvectors() * ev.cwiseInverse().asDiagonal() * es.eigenvectors().transpose();
+    return 0.5 * (cov + cov.transpose());
+  }
+
+  double fitness() const { return fitness_; }
+  double rmse() const { return rmse_; }
+  std::size_t count() const { return corr_.size(); }
+
+ private:
+  const KdTree2& tree_;
+  const Points2* normals_;
+  const PointsRef& source_;
+  const IcpOptions& opt_;
+  double max_d2_;
+  Points2 moved_;
+  std::vector<Correspondence> corr_;
+  std::vector<double> weights_;
+  double fitness_ = 0.0;
+  double rmse_ = 0.0;
+};
+
+void check_options(const IcpOptions& o) {
+  if (!(o.max_distance > 0.0) || !std::isfinite(o.max_distance))
+    throw std::invalid_argument("max_distance must be a positive number of metres");
+  if (o.max_iterations < 0) throw std::invalid_argument("max_iterations must be >= 0");
+  if (!(o.tolerance >= 0.0)) throw std::invalid_argument("tolerance must be >= 0");
+  if (!(o.kernel_scale > 0.0)) throw std::invalid_argument("kernel_scale must be positive (m)");
+  if (!(o.trim_fraction > 0.0 && o.trim_fraction <= 1.0))
+    throw std::invalid_argument("trim_fraction must be in (0, 1]");
+}
+
+}  // namespace
+
+IcpMatcher::IcpMatcher(const PointsRef& target, int normal_neighbors)
+    : tree_(target, 10), normal_neighbors_(std::max(2, normal_neighbors)) {}
+
+const Points2& IcpMatcher::normals() const {
+  std::call_once(normals_once_, [this] {
+    const Points2& q = tree_.points();
+    const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(normal_neighbors_), tree_.size());
+    normals_.resize(q.rows(), 2);
+    std::vector<std::uint32_t> idx(k);
+    std::vector<double> d2(k);
+    for (Eigen::Index i = 0; i < q.rows(); ++i) {
+      const std::size_t m = tree_.knn(q.row(i).transpose(), k, idx.data(), d2.data());
+      Vec2 mean = Vec2::Zero();
+      for (std::size_t j = 0; j < m; ++j) mean += q.row(idx[j]).transpose();
+      mean /= static_cast<double>(std::max<std::size_t>(m, 1));
+      double cxx = 0, cxy = 0, cyy = 0;
+      for (std::size_t j = 0; j < m; ++j) {
+        const Vec2 d = q.row(idx[j]).transpose() - mean;
+        cxx += d.x() * d.x();
+        cxy += d.x() * d.y();
+        cyy += d.y() * d.y();
+      }
+      // Normal = eigenvector of the smaller eigenvalue of [[cxx, cxy], [cxy, cyy]]; the
+      // line direction is at angle phi = atan2(2 cxy, cxx - cyy) / 2.
+      const double phi = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
+      normals_(i, 0) = -std::sin(phi);
+      normals_(i, 1) = std::cos(phi);
+    }
+  });
+  return normals_;
+}
+
+IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const IcpOptions& opt) const {
+  check_options(opt);
+  IcpResult res;
+  res.transformation = init;
+  if (source.rows() == 0 || tree_.size() == 0) return res;  // converged = false
+  if (opt.method == IcpMethod::PointToLine && tree_.size() < 3)
+    return res;
+  const Points2* normals = opt.method == IcpMethod::PointToLine ? &this->normals() : nullptr;
+
+  Aligner al(tree_, normals, source, opt);
+  Mat3 T = init;
+  al.correspond(T);
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    Mat3 U;
+    const bool ok = opt.method == IcpMethod::PointToPoint ? al.point_to_point_update(&U) : al.point_to_line_update(&U);
+    if (!ok) break;  // no usable correspondences: not converged
+    T = U * T;
+    const double f0 = al.fitness(), r0 = al.rmse();
+    al.correspond(T);
+    res.iterations = it + 1;
+    if (std::abs(f0 - al.fitness()) < opt.tolerance && std::abs(r0 - al.rmse()) < opt.tolerance) {
+      res.converged = true;
+      break;
+    }
+  }
+  // A pose with no correspondence at all is no registration, whatever the iteration did.
+  if (al.count() == 0) res.converged = false;
+  res.transformation = T;
+  res.fitness = al.fitness();
+  res.rmse = al.rmse();
+  res.correspondences = al.count();
+  res.covariance = al.covariance(T);
+  return res;
+}
+
+IcpResult icp(const PointsRef& source, const PointsRef& target, const Mat3& init, const IcpOptions& options) {
+  return IcpMatcher(target).align(source, init, options);
+}
+
+}  // namespace lidarmap

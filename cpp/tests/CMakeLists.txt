@@ -1,0 +1,7 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB LIDARMAP_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(lidarmap_tests ${LIDARMAP_TEST_SOURCES})
+target_link_libraries(lidarmap_tests PRIVATE lidarmap::core GTest::gtest GTest::gtest_main)
+lidarmap_set_options(lidarmap_tests)
+gtest_discover_tests(lidarmap_tests DISCOVERY_TIMEOUT 60)

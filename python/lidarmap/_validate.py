@@ -1,0 +1,98 @@
+"""Argument checks shared by the public wrappers: every error names the argument."""
+from __future__ import annotations
+
+import numbers
+from typing import Any
+
+import numpy as np
+
+
+def as_points(value: Any, name: str, *, allow_empty: bool = True) -> np.ndarray:
+    """Return `value` as a C-contiguous float64 array of shape (N, 2).
+
+    An array that already has that layout is returned as it is (no copy), so it crosses
+    into the C++ core without a copy. Other real dtypes and layouts are converted; an
+    (N, 3) array is refused rather than silently cut. Non-finite coordinates raise.
+    """
+    if isinstance(value, np.ndarray):
+        arr = value
+    else:
+        try:
+            arr = np.asarray(value)
+        except Exception as exc:  # pragma: no cover - numpy's own message is kept
+            raise TypeError(f"{name} must be an array of shape (N, 2), got {type(value).__name__}") from exc
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"{name} must hold real numbers (float or int), got dtype {arr.dtype}")
+    if arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (N, 2) in metres, got shape {arr.shape}")
+    if not allow_empty and arr.shape[0] == 0:
+        raise ValueError(f"{name} must not be empty")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if not np.isfinite(arr).all():
+        bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
+        raise ValueError(f"{name} has {bad} row(s) with NaN or inf; drop them first (e.g. points[np.isfinite(points).all(1)])")
+    return arr
+
+
+def as_vector(value: Any, name: str, *, finite: bool = False) -> np.ndarray:
+    """Return `value` as a contiguous 1-D float64 array."""
+    arr = np.asarray(value)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if finite and not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return arr
+
+
+def as_pose(value: Any, name: str) -> np.ndarray:
+    """Return a pose (x m, y m, theta rad) as a float64 array of shape (3,)."""
+    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, np.ndarray) else value.astype(np.float64, copy=False)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must be a pose (x, y, theta) of shape (3,), got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def as_matrix(value: Any, name: str, shape: tuple[int, int]) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return arr
+
+
+def as_covariance(value: Any, name: str, n: int = 3, *, semidefinite: bool = False) -> np.ndarray:
+    """A covariance: a length-n diagonal, a scalar (n = 1) or an (n, n) symmetric matrix."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0 and n == 1:
+        arr = arr.reshape(1, 1)
+    elif arr.shape == (n,):
+        arr = np.diag(arr)
+    if arr.shape != (n, n):
+        raise ValueError(f"{name} must be a diagonal of length {n} or a matrix of shape ({n}, {n}), got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    if not np.allclose(arr, arr.T, rtol=1e-9, atol=0.0):
+        raise ValueError(f"{name} must be symmetric")
+    ev = np.linalg.eigvalsh(arr)
+    if semidefinite and ev.min() < 0.0:
+        raise ValueError(f"{name} must be positive semidefinite (variances >= 0)")
+    if not semidefinite and ev.min() <= 0.0:
+        raise ValueError(f"{name} must be positive definite (variances > 0)")
+    return arr
+
+
+def positive(value: Any, name: str, unit: str = "") -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number{' in ' + unit if unit else ''}, got {type(value).__name__}")
+    v = float(value)
+    if not (v > 0.0) or not np.isfinite(v):
+        raise ValueError(f"{name} must be positive and finite{' (' + unit + ')' if unit else ''}, got {value}")
+    return v

@@ -1,0 +1,169 @@
+"""2D Iterative Closest Point (thesis 5.2, eq. 27/28) on a nanoflann kd-tree.
+
+Convention as Open3D's ``registration_icp(source, target)``: the result maps *source*
+points into the *target*'s frame, so when the source is the newer scan the thesis's
+accumulation ``T_acc = T_acc @ result.matrix`` (eq. 28) gives the newer scan's pose.
+``fitness`` and ``rmse`` are defined as Open3D defines them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _core
+from ._validate import as_matrix, as_points, positive
+from .se2 import matrix_to_pose, pose_to_matrix
+
+__all__ = ["IcpMatcher", "IcpResult", "icp"]
+
+_METHODS = ("point_to_point", "point_to_line")
+_KERNELS = ("none", "huber", "cauchy", "tukey")
+
+
+@dataclass(frozen=True)
+class IcpResult:
+    """The outcome of one alignment.
+
+    Attributes
+    ----------
+    matrix : (3, 3) homogeneous transform mapping source points into the target frame.
+    converged : True when fitness and RMSE stopped changing (by less than ``tolerance``)
+        before ``max_iterations``; False for an empty scan or no correspondence.
+    iterations : number of updates made.
+    fitness : fraction of source points with a target point within ``max_distance``.
+    rmse : root mean square distance of those correspondences, m.
+    correspondences : their number.
+    covariance : (3, 3) estimated covariance of (x, y, theta), m^2 and rad^2, usable as
+        the EKF's R; a large diagonal (1e6) where the geometry does not constrain it.
+    """
+
+    matrix: np.ndarray
+    converged: bool
+    iterations: int
+    fitness: float
+    rmse: float
+    correspondences: int
+    covariance: np.ndarray = field(repr=False)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(x m, y m, theta rad) of ``matrix``."""
+        return matrix_to_pose(self.matrix)
+
+    @property
+    def matrix4(self) -> np.ndarray:
+        """The 4x4 form of ``matrix`` (z = 0), as Open3D returns it."""
+        T = np.eye(4)
+        T[:2, :2] = self.matrix[:2, :2]
+        T[:2, 3] = self.matrix[:2, 2]
+        return T
+
+
+def _init_matrix(init) -> np.ndarray:
+    if init is None:
+        return np.eye(3)
+    M = np.asarray(init, dtype=np.float64)
+    if M.shape == (3,):
+        return pose_to_matrix(M)
+    if M.shape == (4, 4):
+        M = np.array([[M[0, 0], M[0, 1], M[0, 3]], [M[1, 0], M[1, 1], M[1, 3]], [0.0, 0.0, 1.0]])
+    return as_matrix(M, "init", (3, 3))
+
+
+class IcpMatcher:
+    """A target scan indexed once (kd-tree; normals on first point-to-line use) so that
+    several sources can be aligned against it. Thread-safe; the GIL is released.
+
+    Parameters
+    ----------
+    target : (N, 2) points in metres.
+    normal_neighbors : neighbours used to estimate each target normal (point-to-line).
+    """
+
+    def __init__(self, target, *, normal_neighbors: int = 6):
+        if int(normal_neighbors) < 2:
+            raise ValueError(f"normal_neighbors must be >= 2, got {normal_neighbors}")
+        self._target = as_points(target, "target")
+        self._m = _core.IcpMatcher(self._target, int(normal_neighbors))
+
+    @property
+    def target(self) -> np.ndarray:
+        return self._target
+
+    @property
+    def normals(self) -> np.ndarray:
+        """Unit normals of the target points, (N, 2)."""
+        return self._m.normals
+
+    def align(
+        self,
+        source,
+        *,
+        init=None,
+        max_distance: float = 0.04,
+        max_iterations: int = 500,
+        tolerance: float = 1e-6,
+        method: str = "point_to_point",
+        kernel: str = "none",
+        kernel_scale: float = 0.01,
+        trim_fraction: float = 1.0,
+    ) -> IcpResult:
+        """Align ``source`` (N, 2, m) to the target; see :func:`icp` for the parameters."""
+        src = as_points(source, "source")
+        if method not in _METHODS:
+            raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+        if kernel not in _KERNELS:
+            raise ValueError(f"kernel must be one of {_KERNELS}, got {kernel!r}")
+        positive(max_distance, "max_distance", "m")
+        positive(kernel_scale, "kernel_scale", "m")
+        if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 0:
+            raise ValueError(f"max_iterations must be a whole number >= 0, got {max_iterations}")
+        if not (0.0 < trim_fraction <= 1.0):
+            raise ValueError(f"trim_fraction must be in (0, 1], got {trim_fraction}")
+        if not (tolerance >= 0.0):
+            raise ValueError(f"tolerance must be >= 0, got {tolerance}")
+        d = self._m.align(
+            src, _init_matrix(init), float(max_distance), int(max_iterations), float(tolerance),
+            method, kernel, float(kernel_scale), float(trim_fraction),
+        )
+        return IcpResult(**d)
+
+
+def icp(
+    source,
+    target,
+    *,
+    init=None,
+    max_distance: float = 0.04,
+    max_iterations: int = 500,
+    tolerance: float = 1e-6,
+    method: str = "point_to_point",
+    kernel: str = "none",
+    kernel_scale: float = 0.01,
+    trim_fraction: float = 1.0,
+) -> IcpResult:
+    """Align ``source`` to ``target`` (both (N, 2) arrays in metres).
+
+    Parameters
+    ----------
+    init : initial guess: None (identity), a pose (x, y, theta), a 3x3 or a 4x4 matrix.
+    max_distance : correspondence gate, m (the thesis: 0.04).
+    max_iterations : at most this many updates (the thesis: 500).
+    tolerance : stop when fitness and RMSE (m) change by less than this (Open3D's
+        relative_fitness and relative_rmse).
+    method : "point_to_point" (closed-form 2D Kabsch, as Open3D) or "point_to_line"
+        (Gauss-Newton on distances to the target's local lines; far fewer iterations).
+    kernel : robust kernel on the residuals, "none", "huber", "cauchy" or "tukey", with
+        scale ``kernel_scale`` in m.
+    trim_fraction : keep only this fraction of the closest correspondences per update.
+
+    Returns
+    -------
+    IcpResult, whose ``matrix`` maps source points into the target frame. An empty
+    source or target gives ``converged=False`` and the initial guess.
+    """
+    return IcpMatcher(target).align(
+        source, init=init, max_distance=max_distance, max_iterations=max_iterations, tolerance=tolerance,
+        method=method, kernel=kernel, kernel_scale=kernel_scale, trim_fraction=trim_fraction,
+    )

@@ -1,0 +1,86 @@
+"""SE(2): poses (x m, y m, theta rad), their 3x3 matrices, and scan geometry.
+
+Thesis eq. 2/3: a point p_R in the robot frame maps to p_I = R(theta) p_R + t.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from ._validate import as_matrix, as_points, as_pose, as_vector
+
+__all__ = [
+    "compose",
+    "inverse",
+    "matrix_to_pose",
+    "polar_to_cartesian",
+    "pose_to_matrix",
+    "transform_points",
+    "wrap_angle",
+]
+
+
+def wrap_angle(angle):
+    """Wrap an angle or an array of angles (rad) to (-pi, pi]."""
+    a = np.asarray(angle, dtype=np.float64)
+    r = np.mod(a + np.pi, 2.0 * np.pi) - np.pi  # [-pi, pi)
+    r = np.where(r == -np.pi, np.pi, r)
+    return float(r) if r.ndim == 0 else r
+
+
+def pose_to_matrix(pose) -> np.ndarray:
+    """Pose (x, y, theta) to the 3x3 homogeneous matrix [[R, t], [0, 0, 1]]."""
+    x, y, th = as_pose(pose, "pose")
+    c, s = np.cos(th), np.sin(th)
+    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def matrix_to_pose(T) -> np.ndarray:
+    """3x3 homogeneous matrix (or Open3D-style 4x4) to (x, y, theta), theta = atan2(T10, T00) (eq. 27)."""
+    M = np.asarray(T, dtype=np.float64)
+    if M.shape == (4, 4):
+        return np.array([M[0, 3], M[1, 3], np.arctan2(M[1, 0], M[0, 0])])
+    M = as_matrix(M, "T", (3, 3))
+    return np.array([M[0, 2], M[1, 2], np.arctan2(M[1, 0], M[0, 0])])
+
+
+def compose(a, b) -> np.ndarray:
+    """a * b: the pose b, expressed in frame a, taken to a's parent frame."""
+    ax, ay, at = as_pose(a, "a")
+    bx, by, bt = as_pose(b, "b")
+    c, s = np.cos(at), np.sin(at)
+    return np.array([ax + c * bx - s * by, ay + s * bx + c * by, wrap_angle(at + bt)])
+
+
+def inverse(pose) -> np.ndarray:
+    """The inverse pose: compose(pose, inverse(pose)) == (0, 0, 0)."""
+    x, y, th = as_pose(pose, "pose")
+    c, s = np.cos(th), np.sin(th)
+    return np.array([-(c * x + s * y), -(-s * x + c * y), wrap_angle(-th)])
+
+
+def transform_points(pose_or_matrix, points) -> np.ndarray:
+    """Points (N, 2) in metres from the frame of a pose (x, y, theta) or 3x3 matrix into its parent frame."""
+    T = np.asarray(pose_or_matrix, dtype=np.float64)
+    T = pose_to_matrix(T) if T.shape == (3,) else as_matrix(T, "pose_or_matrix", (3, 3))
+    return _core.transform_points(T, as_points(points, "points"))
+
+
+def polar_to_cartesian(ranges, angles, *, min_range: float = 0.0, max_range: float = np.inf, return_index: bool = False):
+    """Polar readings to sensor-frame points (eq. 26): x = r cos(phi), y = r sin(phi).
+
+    Parameters
+    ----------
+    ranges : (N,) array, m. Zero (no return), NaN, inf and readings outside
+        [min_range, max_range] are dropped.
+    angles : (N,) array, rad.
+    return_index : also return the indices of the kept readings.
+    """
+    r = as_vector(ranges, "ranges")
+    a = as_vector(angles, "angles")
+    if r.shape != a.shape:
+        raise ValueError(f"ranges and angles must have the same length, got {r.shape[0]} and {a.shape[0]}")
+    if not (min_range >= 0.0) or not (max_range > min_range):
+        raise ValueError(f"need 0 <= min_range < max_range, got min_range={min_range}, max_range={max_range}")
+    pts, kept = _core.polar_to_cartesian(r, a, float(min_range), float(max_range))
+    return (pts, kept.astype(np.intp)) if return_index else pts
