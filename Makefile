@@ -7,7 +7,7 @@ VENV   ?= .venv
 VPY    := $(VENV)/bin/python
 JOBS   ?= 2
 OUT    ?= out/demo
-APT_PACKAGES := build-essential cmake libeigen3-dev libnanoflann-dev libgtest-dev
+APT_PACKAGES := build-essential cmake libeigen3-dev libnanoflann-dev libgtest-dev libusb-1.0-0
 FIRMWARE_APT_PACKAGES := gcc-avr avr-libc arduino-core-avr
 
 .PHONY: all demo test test-cpp test-python test-asan bench firmware fuzz setup deps clean

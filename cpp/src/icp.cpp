@@ -54,14 +54,26 @@ Mat3 make_transform(double x, double y, double theta) { return Pose2(x, y, theta
 
 class Aligner {
  public:
-  Aligner(const KdTree2& tree, const Points2* normals, const PointsRef& source, const IcpOptions& opt)
-      : tree_(tree), normals_(normals), source_(source), opt_(opt), max_d2_(opt.max_distance * opt.max_distance) {
+  Aligner(const KdTree2& tree, const NearestGrid* grid, const Points2* normals, const Points2* lines,
+          const Eigen::VectorXd* line_weights, const PointsRef& source, const IcpOptions& opt)
+      : tree_(tree),
+        grid_(grid),
+        normals_(normals),
+        lines_(lines),
+        line_w_(line_weights),
+        source_(source),
+        opt_(opt),
+        max_d2_(opt.max_distance * opt.max_distance) {
     moved_.resize(source.rows(), 2);
     corr_.reserve(static_cast<std::size_t>(source.rows()));
   }
 
   // Correspondences of the source moved by T; returns (fitness, rmse) as Open3D does.
-  void correspond(const Mat3& T) {
+  // With `gate` > max_distance (point-to-line's first iterations) the kd-tree answers,
+  // as the grid's cells only cover max_distance.
+  void correspond(const Mat3& T, double gate = 0.0) {
+    const double g2 = gate > opt_.max_distance ? gate * gate : max_d2_;
+    const NearestGrid* grid = gate > opt_.max_distance ? nullptr : grid_;
     const Mat2 R = T.topLeftCorner<2, 2>();
     const Vec2 t(T(0, 2), T(1, 2));
     corr_.clear();
@@ -71,7 +83,8 @@ class Aligner {
       moved_.row(i) = p.transpose();
       std::uint32_t j;
       double d2;
-      if (tree_.nearest(p, &j, &d2, max_d2_)) {
+      const bool hit = grid ? grid->nearest(p, &j, &d2, g2) : tree_.nearest(p, &j, &d2, g2);
+      if (hit) {
         corr_.push_back({static_cast<std::uint32_t>(i), j, d2});
         err2 += d2;
       }
@@ -140,14 +153,13 @@ class Aligner {
     if (n < 3) return false;
     Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
-    const Points2& q = tree_.points();
     for (std::size_t k = 0; k < n; ++k) {
       const auto& c = corr_[k];
       const Vec2 p = moved_.row(c.source).transpose();
       const Vec2 nrm = normals_->row(c.target).transpose();
-      const double r = nrm.dot(p - q.row(c.target).transpose());
+      const double r = nrm.dot(p - lines_->row(c.target).transpose());
       const Eigen::Vector3d J(nrm.x(), nrm.y(), -nrm.x() * p.y() + nrm.y() * p.x());
-      const double w = kernel_weight(opt_.kernel, opt_.kernel_scale, r);
+      const double w = (*line_w_)[c.target] * kernel_weight(opt_.kernel, opt_.kernel_scale, r);
       H.noalias() += w * J * J.transpose();
       g.noalias() += w * J * r;
     }
@@ -177,10 +189,11 @@ class Aligner {
       const Vec2 perp(-rp.y(), rp.x());                      // d(R p)/d theta
       if (opt_.method == IcpMethod::PointToLine) {
         const Vec2 nrm = normals_->row(c.target).transpose();
-        const double r = nrm.dot(p - q.row(c.target).transpose());
+        const double r = nrm.dot(p - lines_->row(c.target).transpose());
         const Eigen::Vector3d J(nrm.x(), nrm.y(), nrm.dot(perp));
-        H.noalias() += J * J.transpose();
-        sse += r * r;
+        const double w = (*line_w_)[c.target];
+        H.noalias() += w * J * J.transpose();
+        sse += w * r * r;
         dof += 1;
       } else {
         Eigen::Matrix<double, 2, 3> J;
@@ -210,7 +223,10 @@ class Aligner {
 
  private:
   const KdTree2& tree_;
-  const Points2* normals_;
+  const NearestGrid* grid_;  // the gated search when available, else the kd-tree
+  const Points2* normals_;  // point-to-line: the target's local lines (normal, point)
+  const Points2* lines_;
+  const Eigen::VectorXd* line_w_;
   const PointsRef& source_;
   const IcpOptions& opt_;
   double max_d2_;
@@ -226,6 +242,7 @@ void check_options(const IcpOptions& o) {
     throw std::invalid_argument("max_distance must be a positive number of metres");
   if (o.max_iterations < 0) throw std::invalid_argument("max_iterations must be >= 0");
   if (!(o.tolerance >= 0.0)) throw std::invalid_argument("tolerance must be >= 0");
+  if (!(o.step_tolerance >= 0.0)) throw std::invalid_argument("step_tolerance must be >= 0");
   if (!(o.kernel_scale > 0.0)) throw std::invalid_argument("kernel_scale must be positive (m)");
   if (!(o.trim_fraction > 0.0 && o.trim_fraction <= 1.0))
     throw std::invalid_argument("trim_fraction must be in (0, 1]");
@@ -236,33 +253,88 @@ void check_options(const IcpOptions& o) {
 IcpMatcher::IcpMatcher(const PointsRef& target, int normal_neighbors)
     : tree_(target, 10), normal_neighbors_(std::max(2, normal_neighbors)) {}
 
+const NearestGrid& IcpMatcher::grid(double cell) const {
+  std::call_once(grid_once_, [&] { grid_ = std::make_unique<NearestGrid>(tree_.points(), cell); });
+  return *grid_;
+}
+
 const Points2& IcpMatcher::normals() const {
-  std::call_once(normals_once_, [this] {
-    const Points2& q = tree_.points();
-    const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(normal_neighbors_), tree_.size());
-    normals_.resize(q.rows(), 2);
-    std::vector<std::uint32_t> idx(k);
-    std::vector<double> d2(k);
-    for (Eigen::Index i = 0; i < q.rows(); ++i) {
-      const std::size_t m = tree_.knn(q.row(i).transpose(), k, idx.data(), d2.data());
-      Vec2 mean = Vec2::Zero();
-      for (std::size_t j = 0; j < m; ++j) mean += q.row(idx[j]).transpose();
-      mean /= static_cast<double>(std::max<std::size_t>(m, 1));
-      double cxx = 0, cxy = 0, cyy = 0;
-      for (std::size_t j = 0; j < m; ++j) {
-        const Vec2 d = q.row(idx[j]).transpose() - mean;
-        cxx += d.x() * d.x();
-        cxy += d.x() * d.y();
-        cyy += d.y() * d.y();
-      }
-      // Normal = eigenvector of the smaller eigenvalue of [[cxx, cxy], [cxy, cyy]]; the
-      // line direction is at angle phi = atan2(2 cxy, cxx - cyy) / 2.
-      const double phi = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
-      normals_(i, 0) = -std::sin(phi);
-      normals_(i, 1) = std::cos(phi);
-    }
-  });
+  std::call_once(normals_once_, [this] { estimate_lines(); });
   return normals_;
+}
+
+const Points2& IcpMatcher::line_points() const {
+  std::call_once(normals_once_, [this] { estimate_lines(); });
+  return line_points_;
+}
+
+const Eigen::VectorXd& IcpMatcher::line_weights() const {
+  std::call_once(normals_once_, [this] { estimate_lines(); });
+  return line_weights_;
+}
+
+// Local lines of the target: for each point, the centroid and principal direction of
+// its neighbours within a radius r (PCL-style radius normals), r being 1.5x the 75th
+// percentile of the k-th neighbour distance over a sample of points (k =
+// normal_neighbors), so that r adapts to the scan's density. Points with fewer than k/2
+// neighbours within r use their k nearest instead. A uniform grid of cell r answers the
+// radius queries.
+void IcpMatcher::estimate_lines() const {
+  const Points2& q = tree_.points();
+  const Eigen::Index n = q.rows();
+  const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(normal_neighbors_), tree_.size());
+  normals_.resize(n, 2);
+  line_points_.resize(n, 2);
+  line_weights_.resize(n);
+  if (n == 0) return;
+  std::vector<std::uint32_t> idx(k);
+  std::vector<double> d2(k);
+
+  std::vector<double> kth;
+  const Eigen::Index stride = std::max<Eigen::Index>(1, n / 32);
+  for (Eigen::Index i = 0; i < n; i += stride) {
+    const std::size_t m = tree_.knn(q.row(i).transpose(), k, idx.data(), d2.data());
+    if (m > 0) kth.push_back(std::sqrt(d2[m - 1]));
+  }
+  std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
+  const NearestGrid grid(q, std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6));
+  const double r2 = grid.cell() * grid.cell();
+  const double min_count = std::max(3.0, 0.5 * static_cast<double>(k));
+
+  for (Eigen::Index i = 0; i < n; ++i) {
+    // Sums of 1, x, y, xx, xy, yy over the neighbourhood, relative to the point itself
+    // for numerical accuracy.
+    const Vec2 p = q.row(i).transpose();
+    double s0 = 0, sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
+    auto add = [&](double x, double y) {
+      const double dx = x - p.x(), dy = y - p.y();
+      s0 += 1;
+      sx += dx;
+      sy += dy;
+      sxx += dx * dx;
+      sxy += dx * dy;
+      syy += dy * dy;
+    };
+    grid.for_each_within(p, r2, [&](double x, double y, std::uint32_t) { add(x, y); });
+    if (s0 < min_count) {
+      s0 = sx = sy = sxx = sxy = syy = 0;
+      const std::size_t m = tree_.knn(p, k, idx.data(), d2.data());
+      for (std::size_t j = 0; j < m; ++j) add(q(idx[j], 0), q(idx[j], 1));
+    }
+    const double mx = sx / s0, my = sy / s0;
+    const double cxx = sxx / s0 - mx * mx, cxy = sxy / s0 - mx * my, cyy = syy / s0 - my * my;
+    // Normal = eigenvector of the smaller eigenvalue of [[cxx, cxy], [cxy, cyy]]; the
+    // line direction is at angle phi = atan2(2 cxy, cxx - cyy) / 2.
+    const double phi = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
+    normals_(i, 0) = -std::sin(phi);
+    normals_(i, 1) = std::cos(phi);
+    line_points_(i, 0) = p.x() + mx;
+    line_points_(i, 1) = p.y() + my;
+    // The smaller eigenvalue: the neighbourhood's variance across its line.
+    const double lmin = 0.5 * ((cxx + cyy) - std::sqrt((cxx - cyy) * (cxx - cyy) + 4.0 * cxy * cxy));
+    line_weights_[i] = 1.0 / (std::max(lmin, 0.0) + 1e-8);
+  }
+  line_weights_ /= line_weights_.mean();
 }
 
 IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const IcpOptions& opt) const {
@@ -273,19 +345,40 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
   if (opt.method == IcpMethod::PointToLine && tree_.size() < 3)
     return res;
   const Points2* normals = opt.method == IcpMethod::PointToLine ? &this->normals() : nullptr;
+  const Points2* lines = opt.method == IcpMethod::PointToLine ? &this->line_points() : nullptr;
+  const Eigen::VectorXd* line_w = opt.method == IcpMethod::PointToLine ? &this->line_weights() : nullptr;
 
-  Aligner al(tree_, normals, source, opt);
-  Mat3 T = init;
-  al.correspond(T);
+  const NearestGrid& g = grid(opt.max_distance);
+  const NearestGrid* gated = opt.max_distance <= g.cell() ? &g : nullptr;
+  Aligner al(tree_, gated, normals, lines, line_w, source, opt);
+  // Point-to-line starts with a wider gate (3x, then 1.5x max_distance) so that the
+  // first steps see the whole overlap even after a turn that moves far points beyond
+  // the gate; it then iterates, and reports fitness and RMSE, at max_distance.
+  const bool p2l = opt.method == IcpMethod::PointToLine;
+  auto gate_at = [&](int it) { return p2l && it < 2 ? opt.max_distance * (it == 0 ? 3.0 : 1.5) : 0.0; };
+  Mat3 T = init, T_prev = init, T_prev2 = init;
+  al.correspond(T, gate_at(0));
   for (int it = 0; it < opt.max_iterations; ++it) {
     Mat3 U;
     const bool ok = opt.method == IcpMethod::PointToPoint ? al.point_to_point_update(&U) : al.point_to_line_update(&U);
     if (!ok) break;  // no usable correspondences: not converged
     T = U * T;
+    auto close = [&](const Mat3& A, const Mat3& B) {
+      const Mat3 D = A * B.inverse();
+      return std::hypot(D(0, 2), D(1, 2)) < opt.step_tolerance &&
+             std::abs(std::atan2(D(1, 0), D(0, 0))) < opt.step_tolerance;
+    };
+    // Point-to-line stops on a step below step_tolerance, or on a return to the pose of
+    // two iterations ago: the correspondences then flip between two sets forever.
+    const bool small_step = p2l && (close(T, T_prev) || (it > 0 && close(T, T_prev2)));
+    T_prev2 = T_prev;
+    T_prev = T;
     const double f0 = al.fitness(), r0 = al.rmse();
-    al.correspond(T);
+    const bool widened = gate_at(it) > 0.0;
+    al.correspond(T, gate_at(it + 1));
     res.iterations = it + 1;
-    if (std::abs(f0 - al.fitness()) < opt.tolerance && std::abs(r0 - al.rmse()) < opt.tolerance) {
+    if (widened) continue;  // fitness and RMSE at a wider gate are not comparable
+    if (small_step || (std::abs(f0 - al.fitness()) < opt.tolerance && std::abs(r0 - al.rmse()) < opt.tolerance)) {
       res.converged = true;
       break;
     }

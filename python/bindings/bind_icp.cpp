@@ -8,12 +8,14 @@ namespace lidarmap_py {
 using namespace lidarmap;
 
 namespace {
-IcpOptions make_options(double max_distance, int max_iterations, double tolerance, const std::string& method,
+IcpOptions make_options(double max_distance, int max_iterations, double tolerance, double step_tolerance,
+                        const std::string& method,
                         const std::string& kernel, double kernel_scale, double trim_fraction) {
   IcpOptions o;
   o.max_distance = max_distance;
   o.max_iterations = max_iterations;
   o.tolerance = tolerance;
+  o.step_tolerance = step_tolerance;
   o.method = parse_icp_method(method);
   o.kernel = parse_robust_kernel(kernel);
   o.kernel_scale = kernel_scale;
@@ -41,14 +43,14 @@ void define_icp(py::module_& m) {
              py::gil_scoped_release release;
              return std::make_shared<IcpMatcher>(target, normal_neighbors);
            }),
-           py::arg("target").noconvert(), py::arg("normal_neighbors") = 6)
+           py::arg("target").noconvert(), py::arg("normal_neighbors") = 10)
       .def(
           "align",
           [](const IcpMatcher& self, PointsIn source, const Mat3& init, double max_distance, int max_iterations,
-             double tolerance, const std::string& method, const std::string& kernel, double kernel_scale,
+             double tolerance, double step_tolerance, const std::string& method, const std::string& kernel, double kernel_scale,
              double trim_fraction) {
             const IcpOptions o =
-                make_options(max_distance, max_iterations, tolerance, method, kernel, kernel_scale, trim_fraction);
+                make_options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale, trim_fraction);
             IcpResult r;
             {
               py::gil_scoped_release release;
@@ -57,7 +59,7 @@ void define_icp(py::module_& m) {
             return to_dict(r);
           },
           py::arg("source").noconvert(), py::arg("init"), py::arg("max_distance"), py::arg("max_iterations"),
-          py::arg("tolerance"), py::arg("method"), py::arg("kernel"), py::arg("kernel_scale"),
+          py::arg("tolerance"), py::arg("step_tolerance"), py::arg("method"), py::arg("kernel"), py::arg("kernel_scale"),
           py::arg("trim_fraction"))
       .def_property_readonly("target", [](const IcpMatcher& self) { return Points2(self.target()); })
       .def_property_readonly("normals", [](const IcpMatcher& self) {

@@ -81,7 +81,7 @@ class IcpMatcher:
     normal_neighbors : neighbours used to estimate each target normal (point-to-line).
     """
 
-    def __init__(self, target, *, normal_neighbors: int = 6):
+    def __init__(self, target, *, normal_neighbors: int = 10):
         if int(normal_neighbors) < 2:
             raise ValueError(f"normal_neighbors must be >= 2, got {normal_neighbors}")
         self._target = as_points(target, "target")
@@ -104,6 +104,7 @@ class IcpMatcher:
         max_distance: float = 0.04,
         max_iterations: int = 500,
         tolerance: float = 1e-6,
+        step_tolerance: float = 1e-5,
         method: str = "point_to_point",
         kernel: str = "none",
         kernel_scale: float = 0.01,
@@ -123,8 +124,10 @@ class IcpMatcher:
             raise ValueError(f"trim_fraction must be in (0, 1], got {trim_fraction}")
         if not (tolerance >= 0.0):
             raise ValueError(f"tolerance must be >= 0, got {tolerance}")
+        if not (step_tolerance >= 0.0):
+            raise ValueError(f"step_tolerance must be >= 0, got {step_tolerance}")
         d = self._m.align(
-            src, _init_matrix(init), float(max_distance), int(max_iterations), float(tolerance),
+            src, _init_matrix(init), float(max_distance), int(max_iterations), float(tolerance), float(step_tolerance),
             method, kernel, float(kernel_scale), float(trim_fraction),
         )
         return IcpResult(**d)
@@ -138,6 +141,7 @@ def icp(
     max_distance: float = 0.04,
     max_iterations: int = 500,
     tolerance: float = 1e-6,
+    step_tolerance: float = 1e-5,
     method: str = "point_to_point",
     kernel: str = "none",
     kernel_scale: float = 0.01,
@@ -152,8 +156,11 @@ def icp(
     max_iterations : at most this many updates (the thesis: 500).
     tolerance : stop when fitness and RMSE (m) change by less than this (Open3D's
         relative_fitness and relative_rmse).
+    step_tolerance : point-to-line also stops when an update moves less than this (m and
+        rad), as Gauss-Newton ICPs do; point-to-point keeps Open3D's criterion alone.
     method : "point_to_point" (closed-form 2D Kabsch, as Open3D) or "point_to_line"
-        (Gauss-Newton on distances to the target's local lines; far fewer iterations).
+        (Gauss-Newton on distances to the target's local lines; far fewer iterations; its
+        first two iterations use a gate of 3x and 1.5x max_distance).
     kernel : robust kernel on the residuals, "none", "huber", "cauchy" or "tukey", with
         scale ``kernel_scale`` in m.
     trim_fraction : keep only this fraction of the closest correspondences per update.

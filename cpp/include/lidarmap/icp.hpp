@@ -13,6 +13,7 @@
 #include <string>
 
 #include "lidarmap/kdtree.hpp"
+#include "lidarmap/nearest_grid.hpp"
 #include "lidarmap/se2.hpp"
 #include "lidarmap/types.hpp"
 
@@ -27,7 +28,12 @@ RobustKernel parse_robust_kernel(const std::string& name);
 struct IcpOptions {
   double max_distance = 0.04;  ///< m, correspondence gate
   int max_iterations = 500;
-  double tolerance = 1e-6;  ///< change of fitness and of RMSE (m) that ends the iteration
+  /// Iteration ends when fitness and RMSE (m) both change by less than this (Open3D's
+  /// relative_fitness and relative_rmse).
+  double tolerance = 1e-6;
+  /// Point-to-line also ends when an update moves less than this (m and rad), as
+  /// Gauss-Newton ICPs do; point-to-point keeps Open3D's criterion alone.
+  double step_tolerance = 1e-5;
   IcpMethod method = IcpMethod::PointToPoint;
   RobustKernel kernel = RobustKernel::None;
   double kernel_scale = 0.01;  ///< m, the kernel's scale (Huber's k, Cauchy's c, Tukey's c)
@@ -47,11 +53,13 @@ struct IcpResult {
   Mat3 covariance = Mat3::Identity() * 1e6;
 };
 
-/// Indexes a target scan once (kd-tree, and normals on first point-to-line use) so that
-/// several sources can be aligned to it. align() is const and thread-safe.
+/// Indexes a target scan once so that several sources can be aligned to it: a kd-tree,
+/// a uniform grid for the gated nearest-neighbour search (built on first use, with cells
+/// of the first max_distance asked for), and normals on first point-to-line use.
+/// align() is const and thread-safe.
 class IcpMatcher {
  public:
-  explicit IcpMatcher(const PointsRef& target, int normal_neighbors = 6);
+  explicit IcpMatcher(const PointsRef& target, int normal_neighbors = 10);
 
   IcpResult align(const PointsRef& source, const Mat3& init, const IcpOptions& options) const;
 
@@ -59,12 +67,26 @@ class IcpMatcher {
   /// Unit normals of the target (one per row) estimated from `normal_neighbors`
   /// neighbours; computed on first use.
   const Points2& normals() const;
+  /// The centroid of each target point's neighbourhood: with the normal it defines the
+  /// local line that point-to-line measures distances to (less noisy than the point).
+  const Points2& line_points() const;
+  /// Weight of each local line, 1 / (variance of the neighbourhood along the normal +
+  /// (0.1 mm)^2), divided by its mean: corners and clutter count little, clean walls fully.
+  const Eigen::VectorXd& line_weights() const;
 
  private:
+  const NearestGrid& grid(double cell) const;
+
   KdTree2 tree_;
   int normal_neighbors_;
+  mutable std::once_flag grid_once_;
+  mutable std::unique_ptr<NearestGrid> grid_;
+  void estimate_lines() const;
+
   mutable std::once_flag normals_once_;
   mutable Points2 normals_;
+  mutable Points2 line_points_;
+  mutable Eigen::VectorXd line_weights_;
 };
 
 /// One-shot ICP: builds a matcher over target and aligns source to it.
