@@ -1,0 +1,198 @@
+#pragma once
+// Log-odds occupancy grid with Bresenham ray casting: the thesis's Algorithm 1 (SPEC.md §3.5,
+// eq. 33/35), its map configuration (eq. 31/32) and the probability of eq. 16.
+//
+// Geometry. Cell (i, j) covers x in [origin_x + j c, origin_x + (j + 1) c) and
+// y in [origin_y + i c, origin_y + (i + 1) c): row i from y, column j from x, rows stored
+// one after the other (row-major). A square grid of side S centred on the origin has
+// origin = (-S/2, -S/2), so the index of a point is eq. 32: i = floor((y + S/2) / c),
+// j = floor((x + S/2) / c).
+//
+// Rays that leave the grid are clipped: cells outside are skipped, the cells inside are
+// exactly those of the full line. A growable grid instead extends itself (by whole cells,
+// so that every cell keeps its place in the world) until it holds every cell it is asked
+// to update, up to a maximum side.
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "lidarmap/se2.hpp"
+#include "lidarmap/types.hpp"
+
+namespace lidarmap {
+
+/// Row-major log-odds buffer, rows = y.
+using LogOddsMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+/// A grid cell: row i (from y), column j (from x). Indices may lie outside a grid.
+struct Cell {
+  std::int64_t i = 0;
+  std::int64_t j = 0;
+  bool operator==(const Cell& o) const { return i == o.i && j == o.j; }
+  bool operator!=(const Cell& o) const { return !(*this == o); }
+};
+
+/// The cells of the line from `a` to `b`, both included, in order from `a`, exactly as the
+/// PyPI package `bresenham` 0.2.1 yields them for bresenham(a.i, a.j, b.i, b.j) (the
+/// thesis's ray caster), tie-breaking included: max(|di|, |dj|) + 1 cells, 8-connected.
+/// |di| and |dj| must stay below 2^29.
+std::vector<Cell> bresenham_line(Cell a, Cell b);
+
+namespace detail {
+inline std::int64_t floor_div(std::int64_t a, std::int64_t b) {  // b > 0
+  return a >= 0 ? a / b : -((-a + b - 1) / b);
+}
+inline std::int64_t ceil_div(std::int64_t a, std::int64_t b) { return -floor_div(-a, b); }  // b > 0
+}  // namespace detail
+
+/// Visit, in order, the cells of bresenham_line(a, b) that lie in [0, rows) x [0, cols):
+/// visit(i, j, is_last) with is_last true for b. The part of the line inside the grid is
+/// found in closed form, so the cost is the number of cells inside, however far the
+/// endpoints lie. |coordinates|, rows and cols must stay below 2^29 (no integer overflow).
+template <class Visit>
+void for_each_cell_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols, Visit&& visit) {
+  // The package's loop: the major axis (the larger |delta|, the second one on a tie) steps
+  // every cell; the minor one steps when D >= 0, i.e. at step x it is offset by
+  // y(x) = floor((2 x dy + dx) / (2 dx)) (rounding x dy / dx half up).
+  const std::int64_t di = b.i - a.i, dj = b.j - a.j;
+  const std::int64_t si = di > 0 ? 1 : -1, sj = dj > 0 ? 1 : -1;
+  const bool major_i = (di < 0 ? -di : di) > (dj < 0 ? -dj : dj);
+  const std::int64_t dx = major_i ? si * di : sj * dj;  // major extent
+  const std::int64_t dy = major_i ? sj * dj : si * di;  // minor extent
+  const std::int64_t m0 = major_i ? a.i : a.j, n0 = major_i ? a.j : a.i;
+  const std::int64_t sm = major_i ? si : sj, sn = major_i ? sj : si;
+  const std::int64_t m_size = major_i ? rows : cols, n_size = major_i ? cols : rows;
+
+  // Steps x in [0, dx] whose major coordinate m0 + x sm lies in [0, m_size).
+  std::int64_t x_lo = sm > 0 ? -m0 : m0 - (m_size - 1);
+  std::int64_t x_hi = sm > 0 ? m_size - 1 - m0 : m0;
+  // Minor offsets y whose coordinate n0 + y sn lies in [0, n_size).
+  std::int64_t y_lo = sn > 0 ? -n0 : n0 - (n_size - 1);
+  std::int64_t y_hi = sn > 0 ? n_size - 1 - n0 : n0;
+  if (y_lo < 0) y_lo = 0;
+  if (y_hi > dy) y_hi = dy;
+  if (y_lo > y_hi) return;
+  if (dy > 0) {  // y(x) >= y_lo  <=>  x >= (2 dx y_lo - dx) / (2 dy);  y(x) <= y_hi likewise.
+    x_lo = std::max(x_lo, detail::ceil_div(2 * dx * y_lo - dx, 2 * dy));
+    x_hi = std::min(x_hi, detail::floor_div(2 * dx * (y_hi + 1) - dx - 1, 2 * dy));
+  }
+  if (x_lo < 0) x_lo = 0;
+  if (x_hi > dx) x_hi = dx;
+  if (x_lo > x_hi) return;
+
+  std::int64_t y = dx > 0 ? detail::floor_div(2 * x_lo * dy + dx, 2 * dx) : 0;
+  std::int64_t D = 2 * dy * (x_lo + 1) - dx - 2 * dx * y;  // the package's D at step x_lo
+  for (std::int64_t x = x_lo; x <= x_hi; ++x) {
+    const std::int64_t m = m0 + x * sm, n = n0 + y * sn;
+    if (major_i)
+      visit(m, n, x == dx);
+    else
+      visit(n, m, x == dx);
+    if (D >= 0) {
+      ++y;
+      D -= 2 * dx;
+    }
+    D += 2 * dy;
+  }
+}
+
+/// Where a grid lies: rows x cols cells of `resolution` m, the lower-left corner of cell
+/// (0, 0) at (origin_x, origin_y) m.
+struct GridGeometry {
+  std::int64_t rows = 100;
+  std::int64_t cols = 100;
+  double resolution = 0.04;
+  double origin_x = -2.0;
+  double origin_y = -2.0;
+
+  /// Square of side `size` m centred on the origin (eq. 31/32). size / resolution must be a
+  /// whole number n of cells to within 1e-6 (floating-point noise is rounded away); the side
+  /// is then exactly n * resolution. Throws std::invalid_argument otherwise.
+  static GridGeometry centred(double size, double resolution);
+};
+
+/// Sensor model and growth of a grid.
+struct GridOptions {
+  double p_occ = 0.6;    ///< P(occupied | hit), in (0.5, 1)
+  double p_free = 0.4;   ///< P(occupied | ray passes), in (0, 0.5)
+  double clamp = 10.0;   ///< log-odds stay in [-clamp, clamp], > 0
+  bool growable = false;
+  double max_size = 100.0;  ///< m, the largest side a growable grid may reach
+};
+
+class OccupancyGrid {
+ public:
+  /// Largest number of cells of a grid (2^28, 2 GiB of log-odds).
+  static constexpr std::int64_t kMaxCells = std::int64_t(1) << 28;
+  /// Points whose cell index lies 2^28 cells or more from the grid's anchor are refused.
+  static constexpr std::int64_t kMaxIndex = std::int64_t(1) << 28;
+
+  /// Square grid of side `size` m with cells of `resolution` m, centred on the origin
+  /// (GridGeometry::centred).
+  OccupancyGrid(double size, double resolution, const GridOptions& options = {});
+  /// Any geometry; every cell starts at log-odds 0 (p = 0.5). Throws std::invalid_argument
+  /// on a bad geometry or options.
+  explicit OccupancyGrid(const GridGeometry& geometry, const GridOptions& options = {});
+
+  /// Algorithm 1 for one scan: `points` are hits in the sensor frame, one per row (m); the
+  /// sensor's pose in the map frame places them (eq. 2/3). For each hit in order, the cells of
+  /// the Bresenham line from the sensor's cell to the hit's cell, the hit excluded, get
+  /// log(p_free / p_occ) (eq. 35) and the hit cell log(p_occ / p_free) (eq. 33), clamped to
+  /// [-clamp, clamp] at every addition. Throws std::invalid_argument for non-finite input or
+  /// points beyond kMaxIndex, std::length_error when a growable grid would exceed max_size;
+  /// the grid is left untouched then.
+  void insert(const Pose2& pose, const PointsRef& points);
+
+  /// Beams (range m, bearing rad in the sensor frame, eq. 26). A valid return (finite,
+  /// 0 < r < max_range) is inserted as a hit; a beam with no return (0, NaN, +inf) or with
+  /// r >= max_range clears the cells out to max_range, its last cell included, without a hit.
+  /// Negative ranges and non-finite bearings throw std::invalid_argument.
+  void insert_ranges(const Pose2& pose, const VectorRef& ranges, const VectorRef& angles, double max_range);
+
+  /// The thesis's attenuation: every cell moves `amount` towards 0 without crossing it.
+  void decay(double amount);
+
+  /// Occupancy probability of every cell, p = 1 - 1 / (1 + e^l) (eq. 16).
+  LogOddsMatrix probability() const;
+
+  /// The cell holding (x, y) m, or nothing when it lies outside the grid.
+  std::optional<Cell> cell(double x, double y) const;
+
+  const LogOddsMatrix& log_odds() const { return *data_; }
+  LogOddsMatrix& log_odds() { return *data_; }
+  /// The buffer itself. A growable grid that grows moves to a new buffer: holders of the old
+  /// one keep it alive, with the map as it was before the growth.
+  std::shared_ptr<LogOddsMatrix> buffer() const { return data_; }
+
+  std::int64_t rows() const { return data_->rows(); }
+  std::int64_t cols() const { return data_->cols(); }
+  double resolution() const { return resolution_; }
+  /// Lower-left corner of cell (0, 0), m.
+  double origin_x() const { return anchor_x_ + static_cast<double>(col0_) * resolution_; }
+  double origin_y() const { return anchor_y_ + static_cast<double>(row0_) * resolution_; }
+  const GridOptions& options() const { return options_; }
+  double hit_log_odds() const { return l_occ_; }    ///< log(p_occ / p_free)
+  double miss_log_odds() const { return l_free_; }  ///< log(p_free / p_occ)
+
+ private:
+  // Index of the cell holding a coordinate along one axis, counted from the anchor (eq. 32).
+  std::int64_t axis_index(double v, double anchor, const char* what) const;
+  Cell global_cell(double x, double y, const char* what) const;
+  // Make the grid hold every cell of [lo, hi] (global indices), or throw before changing it.
+  void reserve(Cell lo, Cell hi);
+  // Rays from the sensor's cell to each endpoint, in order; `hit[k]` says whether endpoint k
+  // is a hit (eq. 33) or the end of a free beam (eq. 35 on all its cells).
+  void cast(Cell sensor, const std::vector<Cell>& ends, const std::vector<char>& hit);
+
+  double resolution_;
+  GridOptions options_;
+  double l_occ_, l_free_;
+  // World position of the corner of global cell (0, 0); local cell (i, j) is global
+  // (i + row0_, j + col0_). Growth only lowers row0_/col0_ by whole cells.
+  double anchor_x_, anchor_y_;
+  std::int64_t row0_ = 0, col0_ = 0;
+  std::shared_ptr<LogOddsMatrix> data_;
+};
+
+}  // namespace lidarmap
