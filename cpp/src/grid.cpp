@@ -97,7 +97,8 @@ std::int64_t OccupancyGrid::axis_index(double v, double anchor, const char* what
   // Eq. 32: floor((v + S/2) / c), the anchor being -S/2 for a centred grid.
   const double k = std::floor((v - anchor) / resolution_);
   if (!(std::abs(k) < static_cast<double>(kMaxIndex)))
-    throw std::invalid_argument(std::string(what) + " (" + fmt(v) + " m) is not finite or lies too far from the grid");
+    throw std::invalid_argument(std::string(what) + " at " + fmt(v) + " m is not finite or lies too far from the grid (" +
+                                std::to_string(kMaxIndex) + " cells or more)");
   return static_cast<std::int64_t>(k);
 }
 
@@ -181,8 +182,8 @@ void OccupancyGrid::cast(Cell sensor, const std::vector<Cell>& ends, const std::
 }
 
 void OccupancyGrid::insert(const Pose2& pose, const PointsRef& points) {
-  const Cell sensor = global_cell(pose.x, pose.y, "the sensor position");
-  if (!std::isfinite(pose.theta)) throw std::invalid_argument("pose theta must be finite");
+  const Cell sensor = global_cell(pose.x, pose.y, "pose: the sensor position");
+  if (!std::isfinite(pose.theta)) throw std::invalid_argument("pose: theta must be finite (rad)");
   const double c = std::cos(pose.theta), s = std::sin(pose.theta);
   std::vector<Cell> ends(static_cast<std::size_t>(points.rows()));
   for (Eigen::Index k = 0; k < points.rows(); ++k) {
@@ -190,7 +191,7 @@ void OccupancyGrid::insert(const Pose2& pose, const PointsRef& points) {
     // Eq. 2/3: sensor frame to map frame.
     const double xw = xr * c - yr * s + pose.x;
     const double yw = xr * s + yr * c + pose.y;
-    ends[static_cast<std::size_t>(k)] = global_cell(xw, yw, "a point");
+    ends[static_cast<std::size_t>(k)] = global_cell(xw, yw, "points: a hit");
   }
   cast(sensor, ends, std::vector<char>(ends.size(), 1));
 }
@@ -202,8 +203,8 @@ void OccupancyGrid::insert_ranges(const Pose2& pose, const VectorRef& ranges, co
                                 std::to_string(ranges.size()) + " and " + std::to_string(angles.size()));
   if (!(max_range > 0.0) || !std::isfinite(max_range))
     throw std::invalid_argument("max_range must be positive and finite (m), got " + fmt(max_range));
-  const Cell sensor = global_cell(pose.x, pose.y, "the sensor position");
-  if (!std::isfinite(pose.theta)) throw std::invalid_argument("pose theta must be finite");
+  const Cell sensor = global_cell(pose.x, pose.y, "pose: the sensor position");
+  if (!std::isfinite(pose.theta)) throw std::invalid_argument("pose: theta must be finite (rad)");
   const double c = std::cos(pose.theta), s = std::sin(pose.theta);
   std::vector<Cell> ends(static_cast<std::size_t>(ranges.size()));
   std::vector<char> hit(ends.size());
@@ -218,7 +219,7 @@ void OccupancyGrid::insert_ranges(const Pose2& pose, const VectorRef& ranges, co
     const double xr = r * std::cos(a), yr = r * std::sin(a);
     const double xw = xr * c - yr * s + pose.x;
     const double yw = xr * s + yr * c + pose.y;
-    ends[static_cast<std::size_t>(k)] = global_cell(xw, yw, "a beam's end");
+    ends[static_cast<std::size_t>(k)] = global_cell(xw, yw, "ranges: a beam's end");
     hit[static_cast<std::size_t>(k)] = is_hit;
   }
   cast(sensor, ends, hit);

@@ -1,5 +1,123 @@
+#include "lidarmap/grid.hpp"
+
+#include <cstdlib>
+#include <memory>
+#include <stdexcept>
+
 #include "common.hpp"
 
 namespace lidarmap_py {
-void define_grid(py::module_& /*m*/) {}
+using namespace lidarmap;
+
+namespace {
+
+GridOptions make_options(double p_occ, double p_free, double clamp, bool growable, double max_size) {
+  GridOptions o;
+  o.p_occ = p_occ;
+  o.p_free = p_free;
+  o.clamp = clamp;
+  o.growable = growable;
+  o.max_size = max_size;
+  return o;
+}
+
+// The log-odds as a writable NumPy view of the C++ buffer, no copy. Its base is a capsule
+// holding a reference to the buffer: the view stays valid as long as it lives, also after a
+// growable grid has moved to a larger buffer (the old view then shows the map before growth).
+py::array log_odds_view(const OccupancyGrid& g) {
+  auto holder = std::make_unique<std::shared_ptr<LogOddsMatrix>>(g.buffer());
+  LogOddsMatrix& m = **holder;
+  py::capsule base(holder.get(), [](void* p) { delete static_cast<std::shared_ptr<LogOddsMatrix>*>(p); });
+  holder.release();
+  const auto item = static_cast<py::ssize_t>(sizeof(double));
+  return py::array_t<double>({static_cast<py::ssize_t>(m.rows()), static_cast<py::ssize_t>(m.cols())},
+                             {static_cast<py::ssize_t>(m.cols()) * item, item}, m.data(), base);
+}
+
+py::array_t<std::int64_t> line_cells(std::int64_t i0, std::int64_t j0, std::int64_t i1, std::int64_t j1) {
+  constexpr std::int64_t kMax = std::int64_t(1) << 28;
+  if (std::llabs(i1 - i0) >= kMax || std::llabs(j1 - j0) >= kMax)
+    throw std::invalid_argument("bresenham_line: the line must span fewer than 2^28 cells");
+  const auto cells = bresenham_line({i0, j0}, {i1, j1});
+  py::array_t<std::int64_t> out({static_cast<py::ssize_t>(cells.size()), py::ssize_t(2)});
+  auto o = out.mutable_unchecked<2>();
+  for (std::size_t k = 0; k < cells.size(); ++k) {
+    o(static_cast<py::ssize_t>(k), 0) = cells[k].i;
+    o(static_cast<py::ssize_t>(k), 1) = cells[k].j;
+  }
+  return out;
+}
+
+}  // namespace
+
+void define_grid(py::module_& m) {
+  m.def("bresenham_line", &line_cells, py::arg("i0"), py::arg("j0"), py::arg("i1"), py::arg("j1"),
+        "Cells (N, 2) of the line from (i0, j0) to (i1, j1), both included, as the PyPI package "
+        "bresenham 0.2.1 yields them for bresenham(i0, j0, i1, j1).");
+
+  py::class_<OccupancyGrid>(m, "OccupancyGrid",
+                            "Log-odds occupancy grid (thesis Algorithm 1). Not safe for concurrent use from "
+                            "several threads: the lidarmap wrapper serialises calls.")
+      .def(py::init([](double size, double resolution, double p_occ, double p_free, double clamp, bool growable,
+                       double max_size) {
+             return OccupancyGrid(size, resolution, make_options(p_occ, p_free, clamp, growable, max_size));
+           }),
+           py::arg("size"), py::arg("resolution"), py::arg("p_occ"), py::arg("p_free"), py::arg("clamp"),
+           py::arg("growable"), py::arg("max_size"), "Square grid of side size m centred on the origin (eq. 31/32).")
+      .def(py::init([](std::int64_t rows, std::int64_t cols, double resolution, double origin_x, double origin_y,
+                       double p_occ, double p_free, double clamp, bool growable, double max_size) {
+             return OccupancyGrid(GridGeometry{rows, cols, resolution, origin_x, origin_y},
+                                  make_options(p_occ, p_free, clamp, growable, max_size));
+           }),
+           py::arg("rows"), py::arg("cols"), py::arg("resolution"), py::arg("origin_x"), py::arg("origin_y"),
+           py::arg("p_occ"), py::arg("p_free"), py::arg("clamp"), py::arg("growable"), py::arg("max_size"),
+           "rows x cols grid whose cell (0, 0) has its lower-left corner at (origin_x, origin_y) m.")
+      .def(
+          "insert", [](OccupancyGrid& g, const Vec3& pose, PointsIn points) { g.insert(Pose2(pose), points); },
+          py::arg("pose"), py::arg("points").noconvert(), py::call_guard<py::gil_scoped_release>(),
+          "Algorithm 1 for hits (N, 2) in the sensor frame, m, the sensor at pose (x, y, theta).")
+      .def(
+          "insert_ranges",
+          [](OccupancyGrid& g, const Vec3& pose, VectorIn ranges, VectorIn angles, double max_range) {
+            g.insert_ranges(Pose2(pose), ranges, angles, max_range);
+          },
+          py::arg("pose"), py::arg("ranges").noconvert(), py::arg("angles").noconvert(), py::arg("max_range"),
+          py::call_guard<py::gil_scoped_release>(),
+          "Beams (m, rad): valid returns are hits; no-return (0, NaN, inf) or >= max_range beams clear free space.")
+      .def("decay", &OccupancyGrid::decay, py::arg("amount"), py::call_guard<py::gil_scoped_release>(),
+           "Move every cell amount towards 0 (the thesis's attenuation).")
+      .def(
+          "probability",
+          [](const OccupancyGrid& g) {
+            LogOddsMatrix p;
+            {
+              py::gil_scoped_release release;
+              p = g.probability();
+            }
+            return p;
+          },
+          "Occupancy probability p = 1 - 1 / (1 + e^l) (eq. 16), a new (rows, cols) array.")
+      .def(
+          "cell",
+          [](const OccupancyGrid& g, double x, double y) -> py::object {
+            const auto c = g.cell(x, y);
+            if (!c) return py::none();
+            return py::make_tuple(c->i, c->j);
+          },
+          py::arg("x"), py::arg("y"), "(i, j) of the cell holding (x, y) m, or None outside the grid.")
+      .def_property_readonly("log_odds", &log_odds_view, "Writable view (rows, cols) of the log-odds buffer.")
+      .def_property_readonly("rows", &OccupancyGrid::rows)
+      .def_property_readonly("cols", &OccupancyGrid::cols)
+      .def_property_readonly("resolution", &OccupancyGrid::resolution)
+      .def_property_readonly("origin_x", &OccupancyGrid::origin_x)
+      .def_property_readonly("origin_y", &OccupancyGrid::origin_y)
+      .def_property_readonly("p_occ", [](const OccupancyGrid& g) { return g.options().p_occ; })
+      .def_property_readonly("p_free", [](const OccupancyGrid& g) { return g.options().p_free; })
+      .def_property_readonly("clamp", [](const OccupancyGrid& g) { return g.options().clamp; })
+      .def_property_readonly("growable", [](const OccupancyGrid& g) { return g.options().growable; })
+      .def_property_readonly("max_size", [](const OccupancyGrid& g) { return g.options().max_size; })
+      .def_property_readonly("hit_log_odds", &OccupancyGrid::hit_log_odds)
+      .def_property_readonly("miss_log_odds", &OccupancyGrid::miss_log_odds);
+}
+
 }  // namespace lidarmap_py

@@ -15,6 +15,7 @@ from .se2 import (
 )
 from .icp import IcpMatcher, IcpResult, icp
 from .ekf import EKF, EkfParams
+from .grid import OccupancyGrid
 
 __version__ = "0.1.0"
 
@@ -23,6 +24,7 @@ __all__ = [
     "EkfParams",
     "IcpMatcher",
     "IcpResult",
+    "OccupancyGrid",
     "compose",
     "icp",
     "inverse",

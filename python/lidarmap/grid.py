@@ -1,0 +1,306 @@
+"""Log-odds occupancy grid (thesis 3.1.2 and 5.4-5.6: Algorithm 1, eq. 16 and 31-35).
+
+A square grid of side ``size`` m with cells of ``resolution`` m, centred on the origin:
+the point (x, y) lies in row i = floor((y + S/2) / c) and column j = floor((x + S/2) / c)
+(eq. 32), so row 0 is the bottom of the map (draw it with ``origin="lower"``). Every cell
+starts at log-odds 0 (p = 0.5). For each hit, the cells of the Bresenham line from the
+sensor's cell to the hit's cell, the hit excluded, get log(p_free / p_occ) (eq. 35), the hit
+cell gets log(p_occ / p_free) (eq. 33), and every addition is clamped to [-clamp, clamp]:
+the thesis's Algorithm 1, with the same cells as the PyPI ``bresenham`` package it used.
+
+Rays that leave the grid are clipped: the cells inside are updated, the ones outside are
+skipped, whether the hit or the sensor itself lies outside. (The thesis's program wrapped
+negative indices round to the far side of the map; cells are never written there here.)
+A growable grid instead extends itself, by whole cells, to hold every cell it updates.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import threading
+from pathlib import Path
+from typing import Optional, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from ._validate import as_points, as_pose, as_vector, positive
+
+__all__ = ["OccupancyGrid", "bresenham_line"]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+# ROS map_server conventions (trinary mode, negate 0): a pixel v means occupancy (255 - v) / 255;
+# above OCCUPIED_THRESH it is occupied, below FREE_THRESH free, unknown in between.
+OCCUPIED_THRESH = 0.65
+FREE_THRESH = 0.196
+PIXEL_OCCUPIED, PIXEL_FREE, PIXEL_UNKNOWN = 0, 254, 205
+
+
+def bresenham_line(i0: int, j0: int, i1: int, j1: int) -> np.ndarray:
+    """Cells (N, 2) of the line from cell (i0, j0) to (i1, j1), both included, in the order and
+    with the tie-breaking of the PyPI package ``bresenham`` 0.2.1's ``bresenham(i0, j0, i1, j1)``."""
+    return _core.bresenham_line(int(i0), int(j0), int(i1), int(j1))
+
+
+def _probability_in(value, name: str, lo: float, hi: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__}")
+    v = float(value)
+    if not (lo < v < hi):
+        raise ValueError(f"{name} must be a probability in ({lo}, {hi}), got {value}")
+    return v
+
+
+class OccupancyGrid:
+    """A log-odds occupancy grid, updated by the thesis's Algorithm 1 in C++.
+
+    Parameters
+    ----------
+    size : side of the square grid, m (the thesis: 4.0). ``size / resolution`` must be a whole
+        number of cells n to within 1e-6 (floating-point noise such as 0.3 / 0.1 is rounded
+        away; 4.0 / 0.03 is refused); the side is then exactly n * resolution.
+    resolution : side of a cell, m (the thesis: 0.04, and 0.01).
+    p_occ : P(occupied) given a hit, in (0.5, 1); the hit cell gets log(p_occ / p_free).
+    p_free : P(occupied) of a cell a ray passes through, in (0, 0.5); it gets log(p_free / p_occ).
+    clamp : log-odds stay in [-clamp, clamp] (the thesis: 10), > 0.
+    growable : when a scan touches cells outside the grid, extend the grid (by whole cells,
+        every cell keeping its place) instead of clipping the rays. For long logs.
+    max_size : the largest side (m) a growable grid may reach; a scan that would need more is
+        refused with ValueError and leaves the grid unchanged.
+
+    Calls are serialised by a lock, and the C++ work runs without the GIL, so other Python
+    threads (a socket reader, a plot) keep running during an update.
+    """
+
+    def __init__(
+        self,
+        size: float = 4.0,
+        resolution: float = 0.04,
+        *,
+        p_occ: float = 0.6,
+        p_free: float = 0.4,
+        clamp: float = 10.0,
+        growable: bool = False,
+        max_size: float = 100.0,
+    ) -> None:
+        size = positive(size, "size", "m")
+        resolution = positive(resolution, "resolution", "m")
+        args = self._check_options(p_occ, p_free, clamp, growable, max_size)
+        if growable and args[-1] < size:
+            raise ValueError(f"max_size must be at least size ({size} m), got {max_size}")
+        self._g = _core.OccupancyGrid(size, resolution, *args)
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def _check_options(p_occ, p_free, clamp, growable, max_size) -> tuple:
+        if not isinstance(growable, (bool, np.bool_)):
+            raise TypeError(f"growable must be True or False, got {type(growable).__name__}")
+        return (
+            _probability_in(p_occ, "p_occ", 0.5, 1.0),
+            _probability_in(p_free, "p_free", 0.0, 0.5),
+            positive(clamp, "clamp"),
+            bool(growable),
+            positive(max_size, "max_size", "m"),
+        )
+
+    @classmethod
+    def _from_geometry(cls, rows: int, cols: int, resolution: float, origin: Tuple[float, float], **options) -> "OccupancyGrid":
+        self = cls.__new__(cls)
+        merged = dict(p_occ=0.6, p_free=0.4, clamp=10.0, growable=False, max_size=100.0)
+        merged.update(options)
+        args = cls._check_options(**merged)
+        self._g = _core.OccupancyGrid(int(rows), int(cols), float(resolution), float(origin[0]), float(origin[1]), *args)
+        self._lock = threading.Lock()
+        return self
+
+    # ------------------------------------------------------------------ updates
+    def insert(self, pose, points) -> None:
+        """Insert one scan: ``points`` (N, 2) are hits in the sensor frame, m; ``pose``
+        (x m, y m, theta rad) is the sensor's pose in the map frame (eq. 2/3 place the hits).
+
+        NaN or inf coordinates raise ValueError (drop them first); points so far away that
+        their cell index would pass 2^28 also raise. Any (N, 2) real array is accepted (other
+        dtypes and Fortran order are converted); a C-contiguous float64 array crosses without
+        a copy.
+        """
+        p = as_pose(pose, "pose")
+        pts = as_points(points, "points")
+        with self._lock:
+            self._g.insert(p, pts)
+
+    def insert_ranges(self, pose, ranges, angles, max_range: float) -> None:
+        """Insert one scan given as beams: ``ranges`` (N,) m and ``angles`` (N,) rad in the
+        sensor frame (eq. 26), the sensor at ``pose`` (x, y, theta).
+
+        A beam with a valid return (finite, 0 < r < max_range) is inserted as a hit. A beam
+        with no return -- 0, NaN or +inf, as the X4 reports it -- or with r >= max_range clears
+        the cells out to ``max_range`` m, its last cell included, without a hit. Negative
+        ranges and non-finite angles raise ValueError.
+        """
+        p = as_pose(pose, "pose")
+        r = as_vector(ranges, "ranges")
+        a = as_vector(angles, "angles", finite=True)
+        if r.shape != a.shape:
+            raise ValueError(f"ranges and angles must have the same length, got {r.shape[0]} and {a.shape[0]}")
+        if (r < 0).any():
+            raise ValueError(f"ranges must be >= 0 m (0, NaN or inf mean no return), got {r[r < 0][0]}")
+        m = positive(max_range, "max_range", "m")
+        with self._lock:
+            self._g.insert_ranges(p, r, a, m)
+
+    def decay(self, amount: float) -> None:
+        """The thesis's attenuation: move every cell ``amount`` (log-odds, >= 0) towards 0,
+        never past it (l > 0: max(0, l - amount); l < 0: min(0, l + amount))."""
+        if isinstance(amount, bool) or not isinstance(amount, numbers.Real) or not (0.0 <= float(amount) < math.inf):
+            raise ValueError(f"amount must be a finite number >= 0, got {amount!r}")
+        with self._lock:
+            self._g.decay(float(amount))
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def log_odds(self) -> np.ndarray:
+        """The log-odds, (rows, cols), row i from y (row 0 at the bottom): a writable NumPy view
+        of the C++ buffer, not a copy. Writes through it change the map.
+
+        A view stays valid as long as it is alive. When a growable grid grows it moves to a
+        larger buffer: views taken before keep showing the map as it was then, so fetch
+        ``log_odds`` again after each insert on a growable grid.
+        """
+        with self._lock:
+            return self._g.log_odds
+
+    def probability(self) -> np.ndarray:
+        """Occupancy probability of every cell, p = 1 - 1 / (1 + e^l) (eq. 16): a new array."""
+        with self._lock:
+            return self._g.probability()
+
+    def cell(self, x: float, y: float) -> Optional[Tuple[int, int]]:
+        """(i, j) of the cell holding the point (x, y) m (eq. 32), or None when it is outside."""
+        for v, n in ((x, "x"), (y, "y")):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+                raise ValueError(f"{n} must be a finite number (m), got {v!r}")
+        return self._g.cell(float(x), float(y))
+
+    @property
+    def shape(self) -> Tuple[int, int]:
+        """(rows, cols)."""
+        return (self._g.rows, self._g.cols)
+
+    @property
+    def resolution(self) -> float:
+        """Side of a cell, m."""
+        return self._g.resolution
+
+    @property
+    def origin(self) -> Tuple[float, float]:
+        """(x, y) m of the lower-left corner of cell (0, 0); (-S/2, -S/2) until a growable grid grows."""
+        return (self._g.origin_x, self._g.origin_y)
+
+    @property
+    def extent(self) -> Tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) m, for ``plt.imshow(grid.probability(), origin="lower", extent=grid.extent)``."""
+        x0, y0 = self.origin
+        rows, cols = self.shape
+        c = self.resolution
+        return (x0, x0 + cols * c, y0, y0 + rows * c)
+
+    @property
+    def p_occ(self) -> float:
+        return self._g.p_occ
+
+    @property
+    def p_free(self) -> float:
+        return self._g.p_free
+
+    @property
+    def clamp(self) -> float:
+        return self._g.clamp
+
+    @property
+    def growable(self) -> bool:
+        return self._g.growable
+
+    @property
+    def max_size(self) -> float:
+        """Largest side of a growable grid, m."""
+        return self._g.max_size
+
+    def __repr__(self) -> str:
+        rows, cols = self.shape
+        x0, x1, y0, y1 = self.extent
+        return (f"OccupancyGrid({rows} x {cols} cells of {self.resolution} m, x in [{x0:g}, {x1:g}] m, "
+                f"y in [{y0:g}, {y1:g}] m{', growable' if self.growable else ''})")
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: PathLike) -> Path:
+        """Write the map as a ROS map_server pair: ``<stem>.pgm`` and ``<stem>.yaml``.
+
+        ``path`` may name either file or the stem. The PGM is binary (P5), 8 bit; its first
+        row is the top of the map (largest y). Trinary: occupied cells (p > 0.65) are 0,
+        free cells (p < 0.196) 254, the others 205 (unknown), which map_server reads back with
+        the YAML's occupied_thresh 0.65, free_thresh 0.196 and negate 0. The YAML's origin is
+        the lower-left corner of the map, [x, y, 0] in m. Returns the YAML's path.
+        """
+        import yaml
+        from PIL import Image
+
+        base = Path(path)
+        if base.suffix.lower() in (".yaml", ".yml", ".pgm"):
+            base = base.with_suffix("")
+        pgm, yml = base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
+        p = self.probability()
+        pixels = np.full(p.shape, PIXEL_UNKNOWN, dtype=np.uint8)
+        pixels[p > OCCUPIED_THRESH] = PIXEL_OCCUPIED
+        pixels[p < FREE_THRESH] = PIXEL_FREE
+        Image.fromarray(np.ascontiguousarray(pixels[::-1])).save(pgm, format="PPM")
+        x0, y0 = self.origin
+        meta = {
+            "image": pgm.name,
+            "mode": "trinary",
+            "resolution": float(self.resolution),
+            "origin": [float(x0), float(y0), 0.0],
+            "negate": 0,
+            "occupied_thresh": OCCUPIED_THRESH,
+            "free_thresh": FREE_THRESH,
+        }
+        with open(yml, "w", encoding="utf-8") as f:
+            yaml.safe_dump(meta, f, sort_keys=False, default_flow_style=None)
+        return yml
+
+    @classmethod
+    def load(cls, path_yaml: PathLike, **options) -> "OccupancyGrid":
+        """Read a ROS map_server pair (YAML + 8-bit PGM, trinary mode) such as :meth:`save` writes.
+
+        Pixels are classified as map_server does (with the YAML's negate and thresholds).
+        The probabilities come back quantised to the three classes: occupied cells get
+        log-odds +clamp, free cells -clamp, unknown cells 0. ``options`` are the constructor's
+        keywords (p_occ, p_free, clamp, growable, max_size).
+        """
+        import yaml
+        from PIL import Image
+
+        yml = Path(path_yaml)
+        with open(yml, encoding="utf-8") as f:
+            meta = yaml.safe_load(f)
+        if not isinstance(meta, dict) or not {"image", "resolution", "origin"} <= meta.keys():
+            raise ValueError(f"{yml}: a map YAML needs image, resolution and origin")
+        mode = meta.get("mode", "trinary")
+        if mode != "trinary":
+            raise ValueError(f"{yml}: only mode 'trinary' maps can be loaded, got {mode!r}")
+        origin = [float(v) for v in meta["origin"]]
+        if len(origin) != 3 or origin[2] != 0.0:
+            raise ValueError(f"{yml}: origin must be [x, y, 0] (rotated maps are not supported), got {meta['origin']}")
+        resolution = positive(meta["resolution"], "resolution", "m")
+        image = Path(meta["image"])
+        with Image.open(image if image.is_absolute() else yml.parent / image) as img:
+            if img.mode not in ("L", "1"):
+                raise ValueError(f"{image}: expected an 8-bit greyscale image, got mode {img.mode}")
+            pixels = np.asarray(img.convert("L"), dtype=np.float64)[::-1]
+        occ = pixels / 255.0 if int(meta.get("negate", 0)) else (255.0 - pixels) / 255.0
+        grid = cls._from_geometry(pixels.shape[0], pixels.shape[1], resolution, (origin[0], origin[1]), **options)
+        view = grid.log_odds
+        view[occ > float(meta.get("occupied_thresh", OCCUPIED_THRESH))] = grid.clamp
+        view[occ < float(meta.get("free_thresh", FREE_THRESH))] = -grid.clamp
+        return grid
