@@ -179,8 +179,10 @@ class OccupancyGrid:
     def cell(self, x: float, y: float) -> Optional[Tuple[int, int]]:
         """(i, j) of the cell holding the point (x, y) m (eq. 32), or None when it is outside."""
         for v, n in ((x, "x"), (y, "y")):
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise ValueError(f"{n} must be a finite number (m), got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                raise TypeError(f"{n} must be a number (m), got {type(v).__name__}")
+            if not math.isfinite(v):
+                raise ValueError(f"{n} must be finite (m), got {v!r}")
         return self._g.cell(float(x), float(y))
 
     @property
