@@ -88,6 +88,11 @@ def test_points_cross_without_a_copy():
     pts = np.zeros((5, 2))
     assert as_points(pts, "points") is pts
     assert as_points(np.asfortranarray(np.ones((5, 2))), "points").flags.c_contiguous
+    core = OccupancyGrid(1.0, 0.1)._g  # the binding maps C-contiguous float64 only, never copies
+    core.insert(np.zeros(3), pts)
+    for other in (np.asfortranarray(np.ones((5, 2))), np.ones((5, 2), dtype=np.float32)):
+        with pytest.raises(TypeError):
+            core.insert(np.zeros(3), other)
 
 
 def test_probability_is_equation_16():

@@ -12,6 +12,7 @@
 // exactly those of the full line. A growable grid instead extends itself (by whole cells,
 // so that every cell keeps its place in the world) until it holds every cell it is asked
 // to update, up to a maximum side.
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <optional>
