@@ -18,14 +18,28 @@ from .ekf import EKF, EkfParams
 
 __version__ = "0.1.0"
 
+# Submodules imported on first use, so that ``import lidarmap`` stays light.
+_LAZY_SUBMODULES = ("evaluation", "io")
+
+
+def __getattr__(name: str):
+    if name in _LAZY_SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "EKF",
     "EkfParams",
     "IcpMatcher",
     "IcpResult",
     "compose",
+    "evaluation",
     "icp",
     "inverse",
+    "io",
     "matrix_to_pose",
     "polar_to_cartesian",
     "pose_to_matrix",
