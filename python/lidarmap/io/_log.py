@@ -124,9 +124,12 @@ class LaserLog:
         if len(self.ranges) != n or len(self.angles) != n:
             raise ValueError(f"need one ranges and one angles array per scan: {n} times, "
                              f"{len(self.ranges)} ranges, {len(self.angles)} angles")
+        self.ranges = [np.asarray(r, dtype=np.float64) for r in self.ranges]
         for i, (r, a) in enumerate(zip(self.ranges, self.angles)):
-            if r.ndim != 1 or r.shape != a.shape:
-                raise ValueError(f"scan {i}: ranges {r.shape} and angles {a.shape} must be 1-D of equal length")
+            if r.ndim != 1 or r.shape != np.shape(a):
+                raise ValueError(f"scan {i}: ranges {r.shape} and angles {np.shape(a)} must be 1-D of equal length")
+        if len({r.size for r in self.ranges}) == 1 and self._matrix_base() is None:
+            self.ranges = list(np.vstack(self.ranges))  # rows of one (N, n) array: ranges_matrix costs nothing
         self.odometry = _as_poses(self.odometry, "odometry", n)
         self.reference_poses = _as_poses(self.reference_poses, "reference_poses", n)
         if self.odometry_stream is not None:
@@ -171,14 +174,15 @@ class LaserLog:
 
     @property
     def ranges_matrix(self) -> np.ndarray | None:
-        """(N, n) ranges, m, when every scan has n beams; None for variable counts."""
-        counts = self.beam_counts
-        if not (counts == counts[0]).all():
-            return None
+        """(N, n) ranges, m, when every scan has n beams (the scans' arrays are its rows);
+        None for variable counts."""
+        return self._matrix_base()
+
+    def _matrix_base(self) -> np.ndarray | None:
         base = self.ranges[0].base
-        if base is not None and base.shape == (len(self), counts[0]):
-            return base
-        return np.vstack(self.ranges)
+        if base is None or base.shape != (len(self.ranges), self.ranges[0].size):
+            return None
+        return base if all(r.base is base for r in self.ranges) else None
 
     def odometry_trajectory(self) -> np.ndarray:
         """(N, 4) [t s, x m, y m, theta rad] of the per-scan odometry (for lidarmap.evaluation)."""
