@@ -23,7 +23,7 @@ Beam angles of FLASER (which does not carry them; field of view 180 degrees), ``
   logs (180 beams) give their sharpest maps with this even-count rule: projected with
   their own poses into 5 cm cells, the hits fill 26,436 (Intel) and 27,592 (ACES) cells,
   against 28,665 and 30,234 when the 180 beams are spread over -90 .. 90 deg, and more for
-  every start angle between -90.75 and -89.25 deg in 0.25 deg steps.
+  every other start angle from -90.75 to -89.25 deg (0.25 deg apart, with either step).
 * ``"spread"``: every count spans the field, beam i at -90 deg + i * 180 deg / (n - 1).
 * an array of n angles (rad), used as given.
 
@@ -118,6 +118,7 @@ def _parse(path) -> _Parsed:
             if len(toks) != n + 11:
                 raise LogFormatError(path, lineno, f"FLASER with n={n} beams needs {n + 11} tokens "
                                                    f"({_FLASER_LAYOUT}), got {len(toks)}")
+            # ranges, the two pose triplets and the ipc_timestamp (the hostname is not a number)
             v = numbers(toks[2:n + 8] + [toks[n + 8]], path, lineno, "FLASER")
             ranges = _check_ranges(v[:n], path, lineno, kind)
             out.flaser.append((lineno, ranges, v[n:n + 6], float(v[n + 6]), len(out.odom)))

@@ -17,8 +17,9 @@ One revolution per line, comma-separated numbers::
 Conventions chosen, checked on ``2019-05-03-19-38-28`` with ICP between consecutive scans:
 the X4's beam angles grow clockwise, so beam i is at -i * 360 deg / n (rad, counter-clockwise
 positive, beam 0 straight ahead), and a heading change is -angle_change. With these, the
-turn in lines 8..40 reads -175.3 deg from the file and -179.2 deg from ICP; the distance
-field is in mm (straight steps of 6..30 against ICP's 8..32 mm). In
+turn in lines 8..40 reads -175.3 deg from the file and -179.2 deg from ICP. The distance
+field is in mm: its straight steps of 6..30 meet ICP's 8..32 mm (ICP scatters by ~25 mm on
+these sparse scans, but cm would mean 0.5..2 m/s between 7.5 Hz scans). In
 ``2019-05-03-19-42-50`` the fields do not describe the motion (distance always 0 while ICP
 sees the robot drive 30..80 mm per scan, and 8 deg "turns" that the scans do not show):
 treat this dataset's odometry as unreliable.
