@@ -15,6 +15,9 @@ from .se2 import (
 )
 from .icp import IcpMatcher, IcpResult, icp
 from .ekf import EKF, EkfParams
+from .recording import Recording
+from .log import LogWriter, read_log, write_log
+from . import sim
 
 __version__ = "0.1.0"
 
@@ -23,12 +26,17 @@ __all__ = [
     "EkfParams",
     "IcpMatcher",
     "IcpResult",
+    "LogWriter",
+    "Recording",
     "compose",
     "icp",
     "inverse",
     "matrix_to_pose",
     "polar_to_cartesian",
     "pose_to_matrix",
+    "read_log",
+    "sim",
     "transform_points",
     "wrap_angle",
+    "write_log",
 ]
