@@ -29,6 +29,12 @@ _TWO_PI = 2.0 * np.pi
 _INT16 = (-32768, 32767)
 
 
+def wrap_2pi(a: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped to [0, 2 pi). np.mod alone returns 2 pi for tiny negative inputs."""
+    r = np.mod(a, _TWO_PI)
+    return np.where(r >= _TWO_PI, 0.0, r)
+
+
 # ------------------------------------------------------------------------------ LiDAR
 @dataclass(frozen=True)
 class LidarParams:
@@ -118,7 +124,7 @@ class X4Lidar:
         """Bearing of the head at times t, rad in [0, 2 pi), in the sensor frame."""
         p = self.params
         turn = _TWO_PI * p.scan_rate * t
-        return np.mod(p.start_angle + (-turn if p.clockwise else turn), _TWO_PI)
+        return wrap_2pi(p.start_angle + (-turn if p.clockwise else turn))
 
     def range_sigma(self, r: np.ndarray) -> np.ndarray:
         """Standard deviation of the range noise at true range r, m."""
@@ -255,7 +261,7 @@ class Mpu6050Gyro:
         acc = np.cumsum(np.concatenate(([self._yaw], rate * dt)))[1:]
         if n:
             self._yaw = float(acc[-1])
-        return rate, np.mod(acc, _TWO_PI), bias
+        return rate, wrap_2pi(acc), bias
 
 
 # --------------------------------------------------------------------------- encoders
