@@ -69,6 +69,7 @@ test-asan: deps
 bench: setup
 	$(VPY) bench/bench_icp.py
 	$(VPY) bench/bench_grid.py
+	$(VPY) bench/bench_sim.py
 
 clean:
 	rm -rf build out
