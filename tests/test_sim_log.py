@@ -5,6 +5,7 @@ import json
 import struct
 import threading
 import time
+import warnings
 import zlib
 
 import numpy as np
@@ -94,7 +95,9 @@ def test_the_timer_flushes_within_the_interval_without_further_writes(tmp_path, 
             time.sleep(0.05)
             tmp = tmp_path / "peek.lmlog.gz"
             tmp.write_bytes(path.read_bytes())
-            back = read_log(tmp)
+            with warnings.catch_warnings():  # before the flush the copy may end mid-chunk
+                warnings.simplefilter("ignore", RuntimeWarning)
+                back = read_log(tmp)
             if len(back.lidar) == len(part.lidar) or time.monotonic() > deadline:
                 break
         assert len(back.lidar) == len(part.lidar)

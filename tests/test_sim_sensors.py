@@ -137,6 +137,8 @@ def test_lidar_parameters_are_checked():
         LidarParams(range_limit=-1.0)
     with pytest.raises(ValueError, match="mount"):
         LidarParams(mount=(0.0, 0.0))
+    with pytest.raises(TypeError, match="clockwise"):
+        LidarParams(clockwise="yes")
 
 
 # --------------------------------------------------------------------------- gyro

@@ -104,7 +104,9 @@ TEST(RayCast, GridEqualsBruteForce) {
       const double r = range(rng);
       const RayHit g = caster.cast(o, a, r), b = cast_brute_force(s, o, a, r);
       ASSERT_EQ(g.segment, b.segment) << "trial " << trial << " ray " << k;
-      if (b.segment >= 0) ASSERT_EQ(g.range, b.range);
+      if (b.segment >= 0) {
+        ASSERT_EQ(g.range, b.range);
+      }
     }
   }
 }
@@ -140,8 +142,11 @@ TEST(RayCast, CastManyMatchesCast) {
   for (int i = 0; i < n; ++i) {
     const RayHit h = caster.cast(o.row(i).transpose(), a[i], 8.0);
     EXPECT_EQ(idx[i], h.segment);
-    if (h.segment >= 0) EXPECT_EQ(r[i], h.range);
-    else EXPECT_TRUE(std::isinf(r[i]));
+    if (h.segment >= 0) {
+      EXPECT_EQ(r[i], h.range);
+    } else {
+      EXPECT_TRUE(std::isinf(r[i]));
+    }
   }
 }
 

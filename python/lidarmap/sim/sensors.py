@@ -88,6 +88,8 @@ class LidarParams:
         check(self, "dropout", "", low=0.0, high=1.0)
         check(self, "resolution", "m", low=0.0)
         check(self, "start_angle", "rad")
+        if not isinstance(self.clockwise, bool):
+            raise TypeError(f"LidarParams.clockwise must be True or False, got {self.clockwise!r}")
         mount = np.asarray(self.mount, dtype=np.float64)
         if mount.shape != (3,) or not np.isfinite(mount).all():
             raise ValueError(f"mount must be a pose (x m, y m, theta rad), got {self.mount!r}")

@@ -115,6 +115,8 @@ class Simulator:
     params : sensor, robot and clock parameters (:class:`SimParams`; defaults if None).
     seed : the seed of every random draw (an int >= 0).
 
+    A simulator is not thread-safe: drive it from one thread (a server's loop).
+
     Examples
     --------
     >>> from lidarmap.sim import Simulator, load_world
