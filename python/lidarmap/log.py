@@ -58,7 +58,6 @@ import json
 import os
 import struct
 import threading
-import time
 import warnings
 import zlib
 from pathlib import Path
