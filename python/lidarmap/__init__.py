@@ -16,6 +16,9 @@ from .se2 import (
 from .icp import IcpMatcher, IcpResult, icp
 from .ekf import EKF, EkfParams
 from .grid import OccupancyGrid
+from .recording import Recording
+from .log import LogWriter, read_log, write_log
+from . import sim
 
 __version__ = "0.1.0"
 
@@ -37,6 +40,8 @@ __all__ = [
     "IcpMatcher",
     "IcpResult",
     "OccupancyGrid",
+    "LogWriter",
+    "Recording",
     "compose",
     "evaluation",
     "icp",
@@ -45,6 +50,9 @@ __all__ = [
     "matrix_to_pose",
     "polar_to_cartesian",
     "pose_to_matrix",
+    "read_log",
+    "sim",
     "transform_points",
     "wrap_angle",
+    "write_log",
 ]
