@@ -9,13 +9,17 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(CompilerOptions)
 include(Dependencies)
 
+if(LIDARMAP_BUILD_TESTS)
+  enable_testing()
+endif()
+
 add_subdirectory(cpp)
+add_subdirectory(firmware)
 
 if(LIDARMAP_BUILD_PYTHON)
   add_subdirectory(python/bindings)
 endif()
 
 if(LIDARMAP_BUILD_TESTS)
-  enable_testing()
   add_subdirectory(cpp/tests)
 endif()
