@@ -15,12 +15,17 @@ from .se2 import (
 )
 from .icp import IcpMatcher, IcpResult, icp
 from .ekf import EKF, EkfParams
+from .x4 import X4Decoder, X4Packet
+from .protocol import CommandGuard, FrameDecoder
+from . import protocol, x4
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "CommandGuard",
     "EKF",
     "EkfParams",
+    "FrameDecoder",
     "IcpMatcher",
     "IcpResult",
     "compose",
@@ -31,4 +36,8 @@ __all__ = [
     "pose_to_matrix",
     "transform_points",
     "wrap_angle",
+    "X4Decoder",
+    "X4Packet",
+    "protocol",
+    "x4",
 ]
