@@ -9,8 +9,11 @@ JOBS   ?= 2
 OUT    ?= out/demo
 APT_PACKAGES := build-essential cmake libeigen3-dev libnanoflann-dev libgtest-dev
 FIRMWARE_APT_PACKAGES := gcc-avr avr-libc arduino-core-avr
+FUZZ_APT_PACKAGES := clang
+FUZZ_SECONDS ?= 12        # per fuzz target in `make test` (two targets)
+FUZZ_LONG_SECONDS ?= 600  # per fuzz target in `make fuzz`
 
-.PHONY: all demo test test-cpp test-python test-asan bench firmware fuzz setup deps clean
+.PHONY: all demo test test-cpp test-python test-asan bench firmware fuzz fuzz-quick fuzz-build setup deps clean
 
 all: test
 
@@ -48,7 +51,7 @@ setup: deps $(VENV)/.tools
 demo: setup
 	$(VENV)/bin/lidarmap demo --out $(OUT) --no-window
 
-test: setup test-cpp test-python
+test: setup test-cpp test-python fuzz-quick
 
 test-cpp: deps
 	cmake -S . -B build/cpp -DLIDARMAP_BUILD_TESTS=ON -DCMAKE_BUILD_TYPE=Release
@@ -64,6 +67,34 @@ test-asan: deps
 	cmake --build build/asan -j $(JOBS)
 	ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest --test-dir build/asan --output-on-failure -j $(JOBS)
+
+# ---------------------------------------------------------------- firmware
+# The UNO sketch built with avr-g++ over the Arduino AVR core, then the firmware's host tests.
+firmware: deps
+	$(call ensure_apt,$(FIRMWARE_APT_PACKAGES))
+	$(MAKE) -C firmware/uno
+	cmake -S . -B build/cpp -DLIDARMAP_BUILD_TESTS=ON -DCMAKE_BUILD_TYPE=Release
+	cmake --build build/cpp -j $(JOBS) --target firmware_tests
+	ctest --test-dir build/cpp --output-on-failure -j $(JOBS) -R '^firmware[.]'
+
+# libFuzzer (clang, with ASan and UBSan) on the X4 decoder and on the frame decoder + UNO loop:
+# a bounded run in `make test`, a longer one in `make fuzz`. The corpus grows in build/fuzz.
+fuzz-build: deps
+	$(call ensure_apt,$(FUZZ_APT_PACKAGES))
+	CXX=clang++ cmake -S . -B build/fuzz -DLIDARMAP_BUILD_FUZZERS=ON -DCMAKE_BUILD_TYPE=Debug >/dev/null
+	cmake --build build/fuzz -j $(JOBS) --target fuzz_x4 fuzz_frames
+
+define run_fuzz
+	@mkdir -p build/fuzz/corpus/x4 build/fuzz/corpus/frames
+	build/fuzz/firmware/fuzz_x4 -max_total_time=$(1) -print_final_stats=1 build/fuzz/corpus/x4 firmware/fuzz/seeds/x4
+	build/fuzz/firmware/fuzz_frames -max_total_time=$(1) -print_final_stats=1 build/fuzz/corpus/frames firmware/fuzz/seeds/frames
+endef
+
+fuzz-quick: fuzz-build
+	$(call run_fuzz,$(FUZZ_SECONDS))
+
+fuzz: fuzz-build
+	$(call run_fuzz,$(FUZZ_LONG_SECONDS))
 
 # ---------------------------------------------------------------- extras
 bench: setup

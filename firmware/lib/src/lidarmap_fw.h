@@ -2,6 +2,7 @@
 #pragma once
 #include "lidarmap_fw/angles.hpp"
 #include "lidarmap_fw/auth.hpp"
+#include "lidarmap_fw/bridge.hpp"
 #include "lidarmap_fw/bytes.hpp"
 #include "lidarmap_fw/crc32.hpp"
 #include "lidarmap_fw/encoder.hpp"

@@ -1,0 +1,118 @@
+// The ESP32's loop: text mode as the original program, the switch to frames, the watchdog
+// that stops the UNO, ping/pong and UNO frames relayed with the ESP32's clock.
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "lidarmap_fw/bridge.hpp"
+
+using namespace lidarmap_fw;
+
+namespace {
+struct Capture : ByteSink {
+  std::vector<uint8_t> bytes;
+  void write(const uint8_t* d, size_t n) override { bytes.insert(bytes.end(), d, d + n); }
+  std::string text() const { return std::string(bytes.begin(), bytes.end()); }
+};
+struct Frames : FrameSink {
+  std::vector<FrameHeader> headers;
+  std::vector<std::vector<uint8_t>> payloads;
+  void on_frame(const FrameView& f) override {
+    headers.push_back(f.header);
+    payloads.emplace_back(f.payload, f.payload + f.header.length);
+  }
+};
+Frames frames_of(const std::vector<uint8_t>& bytes) {
+  FrameDecoderWithBuffer<kMaxFrameSize> d;
+  Frames f;
+  d.feed(bytes.data(), bytes.size(), f);
+  return f;
+}
+std::vector<uint8_t> frame(uint8_t type, uint32_t seq, const std::vector<uint8_t>& payload) {
+  std::vector<uint8_t> out(payload.size() + kFrameOverhead);
+  encode_frame(out.data(), out.size(), type, seq, 0, payload.data(), payload.size());
+  return out;
+}
+// FSA 10 deg, LSA 20 deg, distances 1000 mm, 0, 2000 mm (CS worked out as in test_x4.cpp:
+// 0x55AA ^ 0x0300 ^ 0x0501 ^ 0x0A01 ^ 0x0FA0 ^ 0x1F40 = 0x494A)
+const std::vector<uint8_t> kPacket = {0xAA, 0x55, 0x00, 0x03, 0x01, 0x05, 0x01, 0x0A, 0x4A, 0x49,
+                                      0xA0, 0x0F, 0x00, 0x00, 0x40, 0x1F};
+}  // namespace
+
+TEST(Bridge, TextModeSpeaksTheOriginalProtocol) {
+  Capture pc, uno;
+  Bridge b(default_bridge_params(), pc, uno);
+  b.on_pc_connected(0);
+  b.on_lidar_bytes(kPacket.data(), kPacket.size(), 1000);
+  // 2000 mm is beyond the 1000 mm of the original program; the no-return sample is sent
+  EXPECT_EQ(pc.text(), "3.23781,1000.00000,0.00000\n15.00000,0.00000,0.00000\n");
+  const std::string cmd = "1\n";
+  b.on_pc_bytes(reinterpret_cast<const uint8_t*>(cmd.data()), cmd.size(), 2000);
+  EXPECT_EQ(std::string(uno.bytes.begin(), uno.bytes.end()), "1\r\n");
+  EXPECT_FALSE(b.framed());
+}
+
+TEST(Bridge, WatchdogStopsTheUnoWhenThePcGoesSilent) {
+  Capture pc, uno;
+  Bridge b(default_bridge_params(), pc, uno);
+  const std::string cmd = "4\n";
+  b.on_pc_bytes(reinterpret_cast<const uint8_t*>(cmd.data()), cmd.size(), 100);
+  b.tick(499999 + 100);
+  EXPECT_TRUE(b.motion_active());
+  b.tick(500100);
+  EXPECT_FALSE(b.motion_active());
+  EXPECT_EQ(std::string(uno.bytes.begin(), uno.bytes.end()), "4\r\n0\r\n");
+  EXPECT_EQ(b.watchdog_trips(), 1u);
+  b.tick(900000);  // no repeated stops
+  EXPECT_EQ(b.watchdog_trips(), 1u);
+  // a lost connection stops the motors at once
+  b.on_pc_bytes(reinterpret_cast<const uint8_t*>(cmd.data()), cmd.size(), 1000000);
+  b.on_pc_disconnected(1000001);
+  EXPECT_FALSE(b.motion_active());
+}
+
+TEST(Bridge, FramedModeAfterTheFirstFrame) {
+  Capture pc, uno;
+  Bridge b(default_bridge_params(), pc, uno);
+  uint8_t ping[8];
+  encode_ping(ping, sizeof ping, PingMsg{12345});
+  auto f = frame(kMsgPing, 1, std::vector<uint8_t>(ping, ping + 8));
+  b.on_pc_bytes(f.data(), f.size(), 5000);
+  ASSERT_TRUE(b.framed());
+  auto cmd = frame(kMsgCommandDiscrete, 2, {1});
+  b.on_pc_bytes(cmd.data(), cmd.size(), 6000);
+  EXPECT_EQ(uno.bytes, cmd);  // forwarded verbatim: the UNO checks the key
+  b.on_lidar_bytes(kPacket.data(), kPacket.size(), 7000);
+  // the UNO's ack comes back re-stamped
+  uint8_t ack[6];
+  encode_command_ack(ack, sizeof ack, CommandAckMsg{2, kMsgCommandDiscrete, kAckAccepted});
+  auto uno_frame = frame(kMsgCommandAck, 900, std::vector<uint8_t>(ack, ack + 6));
+  b.on_uno_bytes(uno_frame.data(), uno_frame.size(), 8000);
+  Frames got = frames_of(pc.bytes);
+  ASSERT_EQ(got.headers.size(), 3u);
+  EXPECT_EQ(got.headers[0].type, kMsgPong);
+  PongMsg pong{};
+  ASSERT_TRUE(decode_pong(got.payloads[0].data(), got.payloads[0].size(), &pong));
+  EXPECT_EQ(pong.host_send_us, 12345u);
+  EXPECT_EQ(pong.robot_receive_us, 5000u);
+  EXPECT_EQ(got.headers[1].type, kMsgLidarSamples);
+  EXPECT_EQ(got.headers[1].time_us, 7000u - 3 * 200u);  // first sample's time
+  uint16_t count = 0, dt = 0;
+  ASSERT_TRUE(decode_lidar_header(got.payloads[1].data(), got.payloads[1].size(), &count, &dt));
+  EXPECT_EQ(count, 3);
+  EXPECT_EQ(lidar_sample(got.payloads[1].data(), 2).distance, 8000);  // all samples, 1/4 mm
+  EXPECT_EQ(got.headers[2].type, kMsgCommandAck);
+  EXPECT_EQ(got.headers[2].seq, got.headers[1].seq + 1);  // the ESP32's own sequence
+  EXPECT_EQ(got.headers[2].time_us, 8000u);
+  EXPECT_EQ(got.payloads[2], std::vector<uint8_t>(ack, ack + 6));
+}
+
+TEST(Bridge, GyroCalibratesThenIntegrates) {
+  Capture pc, uno;
+  Bridge b(default_bridge_params(), pc, uno);
+  uint32_t t = 0;
+  for (int i = 0; i < 5000; ++i) b.on_gyro_raw(20, t += 1000);  // bias 20 LSB
+  for (int i = 0; i <= 1000; ++i) b.on_gyro_raw(20 + 655, t += 1000);  // 10 deg/s for 1 s
+  EXPECT_NEAR(b.gyro().yaw_deg(), 10.0, 1e-6);
+}
