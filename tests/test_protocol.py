@@ -216,3 +216,8 @@ def test_bad_arguments_raise_clear_errors():
         P.encode_lidar_samples(1, 0, [np.inf], [1.0])
     with pytest.raises(ValueError, match="result"):
         P.encode_command_ack(1, 0, 1, T["HEARTBEAT"], "maybe")
+
+
+def test_byte_example_of_protocol_md():
+    frame = P.encode_discrete_command(seq=1, time_us=0, command=1)
+    assert frame.hex(" ").upper() == "EB 90 01 10 01 00 01 00 00 00 00 00 00 00 00 00 00 00 01 90 6D 41 73"

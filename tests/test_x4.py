@@ -129,3 +129,8 @@ def test_commands_and_bad_input():
         dec.feed([0xAA, 0x55])
     assert dec.feed(b"") == []
     assert len(dec.feed(memoryview(bytearray(NORMAL)))) == 1
+
+
+def test_strided_buffer_is_refused():
+    with pytest.raises(TypeError, match="contiguous"):
+        X4Decoder().feed(memoryview(NORMAL + NORMAL)[::2])

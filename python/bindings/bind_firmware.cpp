@@ -24,7 +24,8 @@ struct BytesView {
 
 BytesView view(const py::buffer& b, const char* name) {
   py::buffer_info info = b.request();
-  if (info.ndim > 1 || info.itemsize != 1) throw py::type_error(std::string(name) + " must be bytes-like");
+  if (info.ndim > 1 || info.itemsize != 1 || (info.ndim == 1 && info.strides[0] != 1))
+    throw py::type_error(std::string(name) + " must be contiguous bytes-like");
   return {static_cast<const uint8_t*>(info.ptr), static_cast<size_t>(info.size)};
 }
 
