@@ -18,12 +18,14 @@ from .ekf import EKF, EkfParams
 from .grid import OccupancyGrid
 from .recording import Recording
 from .log import LogWriter, read_log, write_log
-from . import sim
+from .x4 import X4Decoder, X4Packet
+from .protocol import CommandGuard, FrameDecoder
+from . import protocol, x4
 
 __version__ = "0.1.0"
 
 # Submodules imported on first use, so that ``import lidarmap`` stays light.
-_LAZY_SUBMODULES = ("evaluation", "io")
+_LAZY_SUBMODULES = ("evaluation", "io", "sim")
 
 
 def __getattr__(name: str):
@@ -35,8 +37,10 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "CommandGuard",
     "EKF",
     "EkfParams",
+    "FrameDecoder",
     "IcpMatcher",
     "IcpResult",
     "OccupancyGrid",
@@ -55,4 +59,8 @@ __all__ = [
     "transform_points",
     "wrap_angle",
     "write_log",
+    "X4Decoder",
+    "X4Packet",
+    "protocol",
+    "x4",
 ]
