@@ -5,12 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import lidarmap
+from lidarmap import OccupancyGrid
 from lidarmap.sim import load_scenario
-
-OccupancyGrid = getattr(lidarmap, "OccupancyGrid", None)
-if OccupancyGrid is None:
-    pytest.skip("lidarmap.OccupancyGrid is not in this build yet", allow_module_level=True)
 
 S, C = 4.0, 0.04  # grid side and cell (m), the thesis's 100 x 100 map (eq. 31/32)
 

@@ -69,11 +69,7 @@ class Aligner {
   }
 
   // Correspondences of the source moved by T; returns (fitness, rmse) as Open3D does.
-  // With `gate` > max_distance (point-to-line's first iterations) the kd-tree answers,
-  // as the grid's cells only cover max_distance.
-  void correspond(const Mat3& T, double gate = 0.0) {
-    const double g2 = gate > opt_.max_distance ? gate * gate : max_d2_;
-    const NearestGrid* grid = gate > opt_.max_distance ? nullptr : grid_;
+  void correspond(const Mat3& T) {
     const Mat2 R = T.topLeftCorner<2, 2>();
     const Vec2 t(T(0, 2), T(1, 2));
     corr_.clear();
@@ -83,7 +79,7 @@ class Aligner {
       moved_.row(i) = p.transpose();
       std::uint32_t j;
       double d2;
-      const bool hit = grid ? grid->nearest(p, &j, &d2, g2) : tree_.nearest(p, &j, &d2, g2);
+      const bool hit = grid_ ? grid_->nearest(p, &j, &d2, max_d2_) : tree_.nearest(p, &j, &d2, max_d2_);
       if (hit) {
         corr_.push_back({static_cast<std::uint32_t>(i), j, d2});
         err2 += d2;
@@ -253,8 +249,8 @@ void check_options(const IcpOptions& o) {
 IcpMatcher::IcpMatcher(const PointsRef& target, int normal_neighbors)
     : tree_(target, 10), normal_neighbors_(std::max(2, normal_neighbors)) {}
 
-const NearestGrid& IcpMatcher::grid(double cell) const {
-  std::call_once(grid_once_, [&] { grid_ = std::make_unique<NearestGrid>(tree_.points(), cell); });
+const NearestGrid& IcpMatcher::grid(double radius) const {
+  std::call_once(grid_once_, [&] { grid_ = std::make_unique<NearestGrid>(tree_.points(), radius); });
   return *grid_;
 }
 
@@ -298,7 +294,7 @@ void IcpMatcher::estimate_lines() const {
   }
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
   const NearestGrid grid(q, std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6));
-  const double r2 = grid.cell() * grid.cell();
+  const double r2 = grid.radius() * grid.radius();
   const double min_count = std::max(3.0, 0.5 * static_cast<double>(k));
 
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -332,8 +328,15 @@ void IcpMatcher::estimate_lines() const {
     line_points_(i, 1) = p.y() + my;
     // The smaller eigenvalue: the neighbourhood's variance across its line.
     const double lmin = 0.5 * ((cxx + cyy) - std::sqrt((cxx - cyy) * (cxx - cyy) + 4.0 * cxy * cxy));
-    line_weights_[i] = 1.0 / (std::max(lmin, 0.0) + 1e-8);
+    line_weights_[i] = std::max(lmin, 0.0);  // variance for now, weight below
   }
+  // Weight = 1 / (variance + floor), the floor a tenth of the median variance (and
+  // (0.1 mm)^2 at least): no line counts more than about ten typical ones, which keeps
+  // a few chance-collinear neighbourhoods of a sparse scan from steering the solution.
+  Eigen::VectorXd v = line_weights_;
+  std::nth_element(v.data(), v.data() + n / 2, v.data() + n);
+  const double floor = 0.1 * v[n / 2] + 1e-8;
+  line_weights_ = (line_weights_.array() + floor).inverse().matrix();
   line_weights_ /= line_weights_.mean();
 }
 
@@ -349,18 +352,28 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
   const Eigen::VectorXd* line_w = opt.method == IcpMethod::PointToLine ? &this->line_weights() : nullptr;
 
   const NearestGrid& g = grid(opt.max_distance);
-  const NearestGrid* gated = opt.max_distance <= g.cell() ? &g : nullptr;
+  const NearestGrid* gated = opt.max_distance <= g.radius() ? &g : nullptr;
   Aligner al(tree_, gated, normals, lines, line_w, source, opt);
-  // Point-to-line starts with a wider gate (3x, then 1.5x max_distance) so that the
-  // first steps see the whole overlap even after a turn that moves far points beyond
-  // the gate; it then iterates, and reports fitness and RMSE, at max_distance.
   const bool p2l = opt.method == IcpMethod::PointToLine;
-  auto gate_at = [&](int it) { return p2l && it < 2 ? opt.max_distance * (it == 0 ? 3.0 : 1.5) : 0.0; };
-  Mat3 T = init, T_prev = init, T_prev2 = init;
-  al.correspond(T, gate_at(0));
+  // Median distance of the source points from their origin: how far a rotation moves them.
+  double reach = 0.0;
+  if (p2l) {
+    Eigen::VectorXd r = transform_points(init, source).rowwise().norm();
+    std::nth_element(r.data(), r.data() + r.size() / 2, r.data() + r.size());
+    reach = r[r.size() / 2];
+  }
+  Mat3 T = init;
+  std::vector<Mat3, Eigen::aligned_allocator<Mat3>> history{init};
+  al.correspond(T);
   for (int it = 0; it < opt.max_iterations; ++it) {
     Mat3 U;
-    const bool ok = opt.method == IcpMethod::PointToPoint ? al.point_to_point_update(&U) : al.point_to_line_update(&U);
+    bool ok = p2l ? al.point_to_line_update(&U) : al.point_to_point_update(&U);
+    // A Gauss-Newton step that moves the scan's typical point farther than three gates is
+    // not trusted (poor normals, few correspondences): take the closed-form point-to-point
+    // step instead, which cannot overshoot.
+    if (p2l && ok &&
+        std::hypot(U(0, 2), U(1, 2)) + std::abs(std::atan2(U(1, 0), U(0, 0))) * reach > 3.0 * opt.max_distance)
+      ok = al.point_to_point_update(&U);
     if (!ok) break;  // no usable correspondences: not converged
     T = U * T;
     auto close = [&](const Mat3& A, const Mat3& B) {
@@ -368,16 +381,17 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
       return std::hypot(D(0, 2), D(1, 2)) < opt.step_tolerance &&
              std::abs(std::atan2(D(1, 0), D(0, 0))) < opt.step_tolerance;
     };
-    // Point-to-line stops on a step below step_tolerance, or on a return to the pose of
-    // two iterations ago: the correspondences then flip between two sets forever.
-    const bool small_step = p2l && (close(T, T_prev) || (it > 0 && close(T, T_prev2)));
-    T_prev2 = T_prev;
-    T_prev = T;
+    // Point-to-line stops on a step below step_tolerance, or on a return to one of the
+    // last few poses: the correspondences then cycle between a few sets forever.
+    bool small_step = false;
+    if (p2l) {
+      for (std::size_t h = 0; h < history.size() && !small_step; ++h) small_step = close(T, history[h]);
+      if (history.size() == 8) history.erase(history.begin());
+      history.push_back(T);
+    }
     const double f0 = al.fitness(), r0 = al.rmse();
-    const bool widened = gate_at(it) > 0.0;
-    al.correspond(T, gate_at(it + 1));
+    al.correspond(T);
     res.iterations = it + 1;
-    if (widened) continue;  // fitness and RMSE at a wider gate are not comparable
     if (small_step || (std::abs(f0 - al.fitness()) < opt.tolerance && std::abs(r0 - al.rmse()) < opt.tolerance)) {
       res.converged = true;
       break;

@@ -86,6 +86,7 @@ TEST(NearestGrid, GatedNearestMatchesBruteForce) {
   for (const double cell : {0.04, 0.1, 0.5}) {
     const Points2 pts = random_points(800, rng);
     const NearestGrid grid(pts, cell);
+    EXPECT_DOUBLE_EQ(grid.radius(), cell);
     std::uniform_real_distribution<double> u(-2.3, 2.3);
     for (int q = 0; q < 3000; ++q) {
       const Vec2 x(u(rng), u(rng));
@@ -106,6 +107,13 @@ TEST(NearestGrid, GatedNearestMatchesBruteForce) {
         EXPECT_DOUBLE_EQ(d2, best);
         EXPECT_DOUBLE_EQ((pts.row(idx).transpose() - x).squaredNorm(), best);
       }
+      // Radius query: exactly the points within the radius.
+      std::vector<std::uint32_t> got, want;
+      grid.for_each_within(x, gate2, [&](double, double, std::uint32_t i) { got.push_back(i); });
+      for (int i = 0; i < pts.rows(); ++i)
+        if ((pts.row(i).transpose() - x).squaredNorm() <= gate2) want.push_back(static_cast<std::uint32_t>(i));
+      std::sort(got.begin(), got.end());
+      ASSERT_EQ(got, want);
     }
   }
 }
@@ -114,7 +122,7 @@ TEST(NearestGrid, HugeExtentGrowsCellsAndStaysExact) {
   Points2 pts(3, 2);
   pts << -500, -500, 500, 500, 0.0, 0.01;
   const NearestGrid grid(pts, 0.01, 1000);
-  EXPECT_GE(grid.cell(), 0.01);
+  EXPECT_GE(grid.radius(), 0.01);
   std::uint32_t idx;
   double d2;
   ASSERT_TRUE(grid.nearest(Vec2(0.0, 0.0), &idx, &d2, 2e-4));

@@ -54,8 +54,9 @@ struct IcpResult {
 };
 
 /// Indexes a target scan once so that several sources can be aligned to it: a kd-tree,
-/// a uniform grid for the gated nearest-neighbour search (built on first use, with cells
-/// of the first max_distance asked for), and normals on first point-to-line use.
+/// a uniform grid for the gated nearest-neighbour search (built on first use for the first
+/// max_distance asked for; a larger one later uses the kd-tree), and the target's local
+/// lines on first point-to-line use.
 /// align() is const and thread-safe.
 class IcpMatcher {
  public:
@@ -75,7 +76,7 @@ class IcpMatcher {
   const Eigen::VectorXd& line_weights() const;
 
  private:
-  const NearestGrid& grid(double cell) const;
+  const NearestGrid& grid(double radius) const;
 
   KdTree2 tree_;
   int normal_neighbors_;
