@@ -21,6 +21,19 @@ Mat3 unicycle_jacobian(const Vec3& x, double v, double /*omega*/, double dt) {
   return F;
 }
 
+Vec3 odometry_motion(const Vec3& x, const Vec3& d) {
+  const double c = std::cos(x[2]), s = std::sin(x[2]);
+  return {x[0] + c * d[0] - s * d[1], x[1] + s * d[0] + c * d[1], wrap_angle(x[2] + d[2])};
+}
+
+Mat3 odometry_jacobian(const Vec3& x, const Vec3& d) {
+  const double c = std::cos(x[2]), s = std::sin(x[2]);
+  Mat3 F = Mat3::Identity();
+  F(0, 2) = -s * d[0] - c * d[1];
+  F(1, 2) = c * d[0] - s * d[1];
+  return F;
+}
+
 void check_covariance(const Eigen::MatrixXd& M, const char* name, bool allow_semidefinite) {
   const std::string n(name);
   if (M.rows() != M.cols()) throw std::invalid_argument(n + " must be square");
@@ -68,6 +81,15 @@ void Ekf::predict(double v, double omega, double dt) {
   const Mat3 F = unicycle_jacobian(x_, v, omega, dt);  // at the prior mean (eq. 29.1)
   x_ = unicycle_motion(x_, v, omega, dt);              // eq. 6 / 19
   P_ = F * P_ * F.transpose() + Q_ * dt;               // eq. 20
+  P_ = 0.5 * (P_ + P_.transpose());
+}
+
+void Ekf::predict_delta(const Vec3& delta, double dt) {
+  if (!delta.allFinite()) throw std::invalid_argument("delta must be finite");
+  if (!(dt >= 0.0) || !std::isfinite(dt)) throw std::invalid_argument("dt must be a finite number of seconds >= 0");
+  const Mat3 F = odometry_jacobian(x_, delta);
+  x_ = odometry_motion(x_, delta);
+  P_ = F * P_ * F.transpose() + Q_ * dt;
   P_ = 0.5 * (P_ + P_.transpose());
 }
 

@@ -98,3 +98,28 @@ TEST(Ekf, BadInputThrows) {
   EXPECT_THROW(f.update_heading(0.0, 0.0), std::invalid_argument);
   EXPECT_THROW(f.update_pose(Vec3(NAN, 0, 0)), std::invalid_argument);
 }
+
+TEST(Ekf, OdometryJacobianMatchesFiniteDifferencesAndComposes) {
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<double> u(-2, 2);
+  for (int k = 0; k < 50; ++k) {
+    const Vec3 x(u(rng), u(rng), u(rng)), d(0.1 * u(rng), 0.05 * u(rng), 0.3 * u(rng));
+    const Mat3 F = odometry_jacobian(x, d);
+    Mat3 Fn;
+    const double h = 1e-6;
+    for (int j = 0; j < 3; ++j) {
+      Vec3 a = x, b = x;
+      a[j] += h;
+      b[j] -= h;
+      Vec3 dd = odometry_motion(a, d) - odometry_motion(b, d);
+      dd[2] = wrap_angle(dd[2]);
+      Fn.col(j) = dd / (2 * h);
+    }
+    EXPECT_TRUE(F.isApprox(Fn, 1e-7));
+    const Pose2 c = Pose2(x).compose(Pose2(d));
+    const Vec3 m = odometry_motion(x, d);
+    EXPECT_NEAR(m[0], c.x, 1e-12);
+    EXPECT_NEAR(m[1], c.y, 1e-12);
+    EXPECT_NEAR(m[2], c.theta, 1e-12);
+  }
+}

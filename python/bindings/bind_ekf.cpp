@@ -10,10 +10,13 @@ using namespace lidarmap;
 void define_ekf(py::module_& m) {
   m.def("unicycle_motion", &unicycle_motion, py::arg("x"), py::arg("v"), py::arg("omega"), py::arg("dt"));
   m.def("unicycle_jacobian", &unicycle_jacobian, py::arg("x"), py::arg("v"), py::arg("omega"), py::arg("dt"));
+  m.def("odometry_motion", &odometry_motion, py::arg("x"), py::arg("delta"));
+  m.def("odometry_jacobian", &odometry_jacobian, py::arg("x"), py::arg("delta"));
   py::class_<Ekf>(m, "Ekf")
       .def(py::init<const Vec3&, const Mat3&, const Mat3&, const Mat3&>(), py::arg("x0"), py::arg("P0"),
            py::arg("Q"), py::arg("R"))
       .def("predict", &Ekf::predict, py::arg("v"), py::arg("omega"), py::arg("dt"))
+      .def("predict_delta", &Ekf::predict_delta, py::arg("delta"), py::arg("dt"))
       .def("update_pose", py::overload_cast<const Vec3&, const Mat3&>(&Ekf::update_pose), py::arg("z"),
            py::arg("R"))
       .def("update_heading", &Ekf::update_heading, py::arg("theta"), py::arg("variance"))

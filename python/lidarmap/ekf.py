@@ -92,6 +92,11 @@ class EKF:
         """Propagate with linear speed v (m/s) and turn rate omega (rad/s) over dt s (eq. 6, 20)."""
         self._f.predict(float(v), float(omega), float(dt))
 
+    def predict_odometry(self, delta, dt: float) -> None:
+        """Propagate with an odometry increment (dx m, dy m, dtheta rad) in the robot frame
+        that took dt s: x' = x (+) delta, P' = F P F^T + Q dt."""
+        self._f.predict_delta(as_pose(delta, "delta"), float(dt))
+
     def update(self, z, R=None, *, H=None, angle_rows=None) -> float:
         """Correct with an observation; returns its NIS.
 

@@ -20,12 +20,22 @@ Vec3 unicycle_motion(const Vec3& x, double v, double omega, double dt);
 /// Its Jacobian with respect to the state, eq. 29.1.
 Mat3 unicycle_jacobian(const Vec3& x, double v, double omega, double dt);
 
+/// Odometry motion model: compose x with an increment delta = (dx, dy, dtheta) given in
+/// the robot frame, x' = x (+) delta.
+Vec3 odometry_motion(const Vec3& x, const Vec3& delta);
+/// Its Jacobian with respect to the state.
+Mat3 odometry_jacobian(const Vec3& x, const Vec3& delta);
+
 class Ekf {
  public:
   Ekf(const Vec3& x0, const Mat3& P0, const Mat3& Q, const Mat3& R);
 
   /// Propagate with control (v m/s, omega rad/s) over dt seconds (dt >= 0).
   void predict(double v, double omega, double dt);
+
+  /// Propagate with an odometry increment (robot frame, m and rad) that took dt seconds
+  /// (the process noise grows by Q dt, as in predict()).
+  void predict_delta(const Vec3& delta, double dt);
 
   /// Full pose observation z = [x, y, theta], H = I3 (eqs. 23-26, 30), covariance R.
   void update_pose(const Vec3& z, const Mat3& R);

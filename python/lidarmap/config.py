@@ -1,0 +1,268 @@
+"""The mapper's configuration: a typed object with presets that loads from and saves to YAML.
+
+Every value is SI (m, rad, s; covariances in m^2 and rad^2). Two presets:
+
+``thesis``
+    The thesis's program (SPEC.md section 3): each revolution aligned point-to-point to
+    the previous one from an identity start (max correspondence 40 mm, 500 iterations),
+    poses accumulated as T_acc = T_acc T (eq. 28) and used as an absolute observation with
+    the thesis's fixed R; the thesis's P0 and Q; the gyro heading as the third observation;
+    no fitness check; no de-skew; a 4 m grid of 40 mm cells; the LiDAR limited to 1 m.
+    ``ekf.observation_bug`` reproduces the published program's error of reading the
+    position from rotation entries of the matrix (always 0), which pulls every correction
+    towards the origin (SPEC.md section 5).
+``default``
+    lidarmap's best: each revolution de-skewed with the motion during it and aligned
+    point-to-line against a local map of recent keyframes, starting from the EKF's
+    prediction; R from the ICP covariance; a fitness/RMSE check before the filter trusts
+    it; a growable grid.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Union
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "EkfConfig",
+    "GridConfig",
+    "IcpConfig",
+    "MapperConfig",
+    "PRESETS",
+    "RobotConfig",
+    "ScanConfig",
+]
+
+PRESETS = ("default", "thesis")
+_MM2 = 1e-6  # m^2 per mm^2
+
+
+@dataclass
+class ScanConfig:
+    """Revolutions from the sample stream.
+
+    min_range, max_range : readings outside [min_range, max_range] m are dropped (the
+        X4: 0.12-10 m; the thesis limited it to 1 m).
+    deskew : move every sample into the frame of the revolution's end with the motion
+        estimated during the revolution (the X4 takes 1/8 s per turn).
+    min_points : revolutions with fewer valid points are not aligned.
+    """
+
+    min_range: float = 0.12
+    max_range: float = 10.0
+    deskew: bool = True
+    min_points: int = 20
+
+
+@dataclass
+class IcpConfig:
+    """Scan matching.
+
+    mode : "scan_to_map" (against a local map of recent keyframes, from the EKF's
+        prediction) or "scan_to_scan" (against the previous revolution from identity,
+        accumulated as T_acc = T_acc T: the thesis, eq. 28).
+    method, max_distance (m), max_iterations, tolerance, kernel, kernel_scale (m):
+        as :func:`lidarmap.icp`.
+    min_fitness, max_rmse (m) : an alignment worse than these is not given to the filter.
+    keyframe_distance (m), keyframe_angle (rad) : a revolution becomes a keyframe of the
+        local map after the robot moved this far or turned this much.
+    local_map_keyframes : keyframes kept in the local map.
+    voxel : the local map keeps one point per voxel of this side, m.
+    """
+
+    mode: str = "scan_to_map"
+    method: str = "point_to_line"
+    max_distance: float = 0.1
+    max_iterations: int = 50
+    tolerance: float = 1e-6
+    kernel: str = "cauchy"
+    kernel_scale: float = 0.03
+    min_fitness: float = 0.5
+    max_rmse: float = 0.05
+    keyframe_distance: float = 0.1
+    keyframe_angle: float = 0.1
+    local_map_keyframes: int = 20
+    voxel: float = 0.02
+
+
+@dataclass
+class EkfConfig:
+    """The filter (see :class:`lidarmap.EKF`). Diagonals, SI units.
+
+    P0 : initial covariance (m^2, m^2, rad^2).
+    Q : process noise per second of motion (m^2/s, m^2/s, rad^2/s).
+    R : pose-observation noise (m^2, m^2, rad^2), used when ``r_from_icp`` is False.
+    r_from_icp : take R from the ICP covariance times ``icp_covariance_scale``, floored
+        at ``r_floor``.
+    gyro_variance : variance of the gyro heading observation (rad^2); None: no gyro update.
+    heading_from : "icp+gyro" (the ICP pose's heading and a separate gyro update) or
+        "gyro" (the thesis: z = [t_x, t_y, theta_gyro]).
+    observation_bug : reproduce the published program's z = [0, 0, theta_gyro].
+    """
+
+    P0: List[float] = field(default_factory=lambda: [1e-6, 1e-6, 1e-6])
+    Q: List[float] = field(default_factory=lambda: [2.5e-3, 2.5e-3, 2e-3])
+    R: List[float] = field(default_factory=lambda: [1e-4, 1e-4, 1e-4])
+    r_from_icp: bool = True
+    icp_covariance_scale: float = 10.0
+    r_floor: List[float] = field(default_factory=lambda: [1e-6, 1e-6, 1e-6])
+    gyro_variance: Optional[float] = 1e-4
+    heading_from: str = "icp+gyro"
+    observation_bug: bool = False
+
+
+@dataclass
+class GridConfig:
+    """The occupancy grid (see :class:`lidarmap.OccupancyGrid`)."""
+
+    size: float = 4.0
+    resolution: float = 0.04
+    p_occ: float = 0.6
+    p_free: float = 0.4
+    clamp: float = 10.0
+    growable: bool = True
+    max_size: float = 200.0
+
+
+@dataclass
+class RobotConfig:
+    """The robot (SPEC.md section 1): differential drive, LM393 encoders, thesis commands.
+
+    wheel_radius (m), track (L, m), encoder_slots (pulses per wheel turn);
+    forward_speed (m/s) and turn_rate (rad/s) are what the discrete commands 1-4 mean
+    when no encoder data is there.
+    """
+
+    wheel_radius: float = 0.035
+    track: float = 0.135
+    encoder_slots: int = 20
+    forward_speed: float = 120.0 * 2.0 * np.pi / 60.0 * 0.035
+    turn_rate: float = 2.0 * 120.0 * 2.0 * np.pi / 60.0 * 0.035 / 0.135
+
+
+@dataclass
+class MapperConfig:
+    """Everything the :class:`lidarmap.Mapper` needs. ``MapperConfig.preset(name)``,
+    ``MapperConfig.from_yaml(path)``, ``config.to_yaml(path)``."""
+
+    preset_name: str = "default"
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    icp: IcpConfig = field(default_factory=IcpConfig)
+    ekf: EkfConfig = field(default_factory=EkfConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # -- presets ---------------------------------------------------------------------
+    @classmethod
+    def preset(cls, name: str) -> "MapperConfig":
+        """The named preset: "default" or "thesis" (see the module docstring)."""
+        if name == "default":
+            return cls()
+        if name == "thesis":
+            return cls(
+                preset_name="thesis",
+                scan=ScanConfig(min_range=0.12, max_range=1.0, deskew=False, min_points=3),
+                icp=IcpConfig(mode="scan_to_scan", method="point_to_point", max_distance=0.04, max_iterations=500,
+                              tolerance=1e-6, kernel="none", min_fitness=0.0, max_rmse=float("inf")),
+                ekf=EkfConfig(P0=[0.01 * _MM2, 0.01 * _MM2, 0.01], Q=[1.0 * _MM2, 1.0 * _MM2, 0.001],
+                              R=[400.0 * _MM2, 400.0 * _MM2, 0.001], r_from_icp=False, gyro_variance=None,
+                              heading_from="gyro"),
+                grid=GridConfig(size=4.0, resolution=0.04, growable=False),
+            )
+        raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
+
+    # -- YAML ------------------------------------------------------------------------
+    def to_dict(self) -> Dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["preset"] = d.pop("preset_name")
+        return _plain(d)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "config") -> "MapperConfig":
+        """Build from a mapping; a ``preset`` key picks the base, other keys override it.
+        Unknown keys raise ValueError naming them."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+        data = dict(data)
+        base = cls.preset(str(data.pop("preset", "default")))
+        sections = {f.name: f for f in dataclasses.fields(cls) if f.name != "preset_name"}
+        kwargs: Dict[str, Any] = {"preset_name": base.preset_name}
+        for key, value in data.items():
+            if key not in sections:
+                raise ValueError(f"{where}: unknown section {key!r} (expected one of {sorted(sections)} or 'preset')")
+        for name in sections:
+            current = getattr(base, name)
+            override = data.get(name) or {}
+            if not isinstance(override, Mapping):
+                raise ValueError(f"{where}: section {name!r} must be a mapping")
+            known = {f.name for f in dataclasses.fields(current)}
+            unknown = set(override) - known
+            if unknown:
+                raise ValueError(f"{where}: unknown key(s) {sorted(unknown)} in section {name!r} (known: {sorted(known)})")
+            kwargs[name] = dataclasses.replace(current, **dict(override))
+        return cls(**kwargs)
+
+    @classmethod
+    def from_yaml(cls, path: Union[str, Path]) -> "MapperConfig":
+        p = Path(path)
+        try:
+            data = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{p}: not valid YAML: {exc}") from exc
+        return cls.from_dict(data, where=str(p))
+
+    def to_yaml(self, path: Union[str, Path, None] = None) -> str:
+        """The configuration as YAML text; also written to ``path`` when given."""
+        text = yaml.safe_dump(self.to_dict(), sort_keys=False)
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    # -- checks ----------------------------------------------------------------------
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad setting."""
+        s, i, e, g = self.scan, self.icp, self.ekf, self.grid
+        _check(0.0 <= s.min_range < s.max_range, "scan.min_range/max_range", "0 <= min_range < max_range (m)")
+        _check(s.min_points >= 3, "scan.min_points", ">= 3")
+        _check(i.mode in ("scan_to_map", "scan_to_scan"), "icp.mode", "'scan_to_map' or 'scan_to_scan'")
+        _check(i.method in ("point_to_point", "point_to_line"), "icp.method", "'point_to_point' or 'point_to_line'")
+        _check(i.kernel in ("none", "huber", "cauchy", "tukey"), "icp.kernel", "none, huber, cauchy or tukey")
+        for name in ("max_distance", "kernel_scale", "keyframe_distance", "keyframe_angle", "voxel"):
+            _check(float(getattr(i, name)) > 0, f"icp.{name}", "> 0")
+        _check(int(i.max_iterations) >= 1, "icp.max_iterations", ">= 1")
+        _check(0.0 <= i.min_fitness <= 1.0, "icp.min_fitness", "in [0, 1]")
+        _check(i.max_rmse > 0, "icp.max_rmse", "> 0 (m)")
+        _check(int(i.local_map_keyframes) >= 1, "icp.local_map_keyframes", ">= 1")
+        for name, nonneg in (("P0", False), ("Q", True), ("R", False), ("r_floor", True)):
+            v = np.asarray(getattr(e, name), dtype=float)
+            _check(v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),
+                   f"ekf.{name}", f"three {'non-negative' if nonneg else 'positive'} variances")
+        _check(e.gyro_variance is None or float(e.gyro_variance) > 0, "ekf.gyro_variance", "> 0 (rad^2) or null")
+        _check(e.heading_from in ("icp+gyro", "gyro"), "ekf.heading_from", "'icp+gyro' or 'gyro'")
+        _check(e.icp_covariance_scale > 0, "ekf.icp_covariance_scale", "> 0")
+        _check(g.size > 0 and g.resolution > 0, "grid.size/resolution", "> 0 (m)")
+        r = self.robot
+        _check(r.wheel_radius > 0 and r.track > 0 and r.encoder_slots >= 1, "robot", "positive wheel_radius, track, encoder_slots")
+
+
+def _check(ok: bool, name: str, expected: str) -> None:
+    if not ok:
+        raise ValueError(f"{name} must be {expected}")
+
+
+def _plain(v: Any) -> Any:
+    """Plain Python types for YAML (floats, not NumPy scalars; lists, not tuples)."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.generic):
+        return v.item()
+    return v

@@ -1,0 +1,93 @@
+"""Figures in the thesis's style (SPEC.md section 3.6).
+
+The map as an image with a reversed grey colour map (occupied dark), origin at the lower
+left, a colour bar "occupancy probability" from 0 to 1; the predicted trajectory black
+dashed, the corrected one green dashed, the robot as a red dot.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["plot_map", "plot_trajectories", "LiveView"]
+
+
+def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=None, ax=None, title: str = "",
+             colorbar: bool = True):
+    """Draw ``grid`` with trajectories ((N, 4) [t, x, y, theta] or (N, >=2) [x, y]).
+
+    Returns the figure. ``robot``: (x, y) of the red dot (default: the last corrected pose).
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    else:
+        fig = ax.figure
+    im = ax.imshow(grid.probability(), cmap="gray_r", origin="lower", extent=grid.extent, vmin=0.0, vmax=1.0,
+                   interpolation="nearest")
+    if colorbar:
+        fig.colorbar(im, ax=ax, label="occupancy probability", fraction=0.046, pad=0.04)
+    plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, robot=robot)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal")
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def _xy(traj) -> Optional[np.ndarray]:
+    if traj is None:
+        return None
+    a = np.asarray(traj, dtype=float)
+    if a.ndim != 2 or len(a) == 0:
+        return None
+    return a[:, 1:3] if a.shape[1] >= 4 else a[:, :2]
+
+
+def plot_trajectories(ax, predicted=None, corrected=None, *, groundtruth=None, robot=None) -> None:
+    """Add the thesis's trajectory lines and the robot's red dot to ``ax``."""
+    p, c, g = _xy(predicted), _xy(corrected), _xy(groundtruth)
+    if g is not None:
+        ax.plot(g[:, 0], g[:, 1], color="tab:blue", lw=1.0, alpha=0.7, label="ground truth")
+    if p is not None:
+        ax.plot(p[:, 0], p[:, 1], "k--", lw=1.2, label="predicted")
+    if c is not None:
+        ax.plot(c[:, 0], c[:, 1], "--", color="green", lw=1.2, label="corrected")
+    dot = robot if robot is not None else (c[-1] if c is not None else None)
+    if dot is not None:
+        ax.plot([dot[0]], [dot[1]], "o", color="red", ms=6, label="robot")
+    if any(x is not None for x in (p, c, g)):
+        ax.legend(loc="upper right", fontsize=8)
+
+
+class LiveView:
+    """A matplotlib window refreshed at most ``rate`` times a second (the thesis: about 30)."""
+
+    def __init__(self, rate: float = 30.0, title: str = "lidarmap"):
+        import matplotlib.pyplot as plt
+        import time
+
+        self._plt, self._time = plt, time
+        plt.ion()
+        self.fig, self.ax = plt.subplots(figsize=(6.4, 5.6))
+        self.fig.canvas.manager.set_window_title(title) if getattr(self.fig.canvas, "manager", None) else None
+        self._period = 1.0 / rate
+        self._last = 0.0
+        self._cbar = False
+
+    def update(self, mapper, force: bool = False) -> None:
+        now = self._time.monotonic()
+        if not force and now - self._last < self._period:
+            return
+        self._last = now
+        self.ax.clear()
+        plot_map(mapper.grid, mapper.predicted, mapper.corrected, ax=self.ax, colorbar=not self._cbar)
+        self._cbar = True
+        self.fig.canvas.draw_idle()
+        self._plt.pause(0.001)
+
+    def close(self) -> None:
+        self._plt.close(self.fig)
