@@ -353,3 +353,12 @@ def test_bad_calls(call, exc, match):
 
 def test_exported():
     assert lidarmap.OccupancyGrid is OccupancyGrid and "OccupancyGrid" in lidarmap.__all__
+
+
+def test_center_moves_the_grid_by_whole_cells():
+    g = OccupancyGrid(4.0, 0.04, center=(10.013, -3.0))
+    assert g.shape == (100, 100)
+    assert g.origin == pytest.approx((10.0 - 2.0, -3.0 - 2.0))
+    assert g.cell(10.0, -3.0) == (50, 50)
+    with pytest.raises(ValueError, match="center"):
+        OccupancyGrid(4.0, 0.04, center=(np.nan, 0.0))

@@ -143,31 +143,47 @@ class Aligner {
     return true;
   }
 
-  // One Gauss-Newton step of point-to-line on the current correspondences.
+  // One Gauss-Newton step of point-to-line on the current correspondences. The step is
+  // parameterised as a rotation about the centroid c of the matched source points plus a
+  // translation, p' = R(d_theta) (p - c) + c + d_xy: well conditioned wherever the scan
+  // lies in the target's frame (a local map's origin may be far away). step_size_ is how
+  // far the step moves a typical point, m.
   bool point_to_line_update(Mat3* U) {
     const std::size_t n = used_count();
     if (n < 3) return false;
+    Vec2 c = Vec2::Zero();
+    for (std::size_t k = 0; k < n; ++k) c += moved_.row(corr_[k].source).transpose();
+    c /= static_cast<double>(n);
     Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    double spread = 0.0;
     for (std::size_t k = 0; k < n; ++k) {
-      const auto& c = corr_[k];
-      const Vec2 p = moved_.row(c.source).transpose();
-      const Vec2 nrm = normals_->row(c.target).transpose();
-      const double r = nrm.dot(p - lines_->row(c.target).transpose());
-      const Eigen::Vector3d J(nrm.x(), nrm.y(), -nrm.x() * p.y() + nrm.y() * p.x());
-      const double w = (*line_w_)[c.target] * kernel_weight(opt_.kernel, opt_.kernel_scale, r);
+      const auto& cr = corr_[k];
+      const Vec2 p = moved_.row(cr.source).transpose();
+      const Vec2 q = p - c;
+      const Vec2 nrm = normals_->row(cr.target).transpose();
+      const double r = nrm.dot(p - lines_->row(cr.target).transpose());
+      const Eigen::Vector3d J(nrm.x(), nrm.y(), -nrm.x() * q.y() + nrm.y() * q.x());
+      const double w = (*line_w_)[cr.target] * kernel_weight(opt_.kernel, opt_.kernel_scale, r);
       H.noalias() += w * J * J.transpose();
       g.noalias() += w * J * r;
+      spread += q.norm();
     }
+    spread /= static_cast<double>(n);
     // A touch of damping keeps a degenerate geometry (a straight wall) solvable.
     H.diagonal().array() += 1e-9 * std::max(1.0, H.trace());
     Eigen::LDLT<Eigen::Matrix3d> ldlt(H);
     if (ldlt.info() != Eigen::Success) return false;
     const Eigen::Vector3d d = -ldlt.solve(g);
     if (!d.allFinite()) return false;
-    *U = make_transform(d.x(), d.y(), d.z());
+    const Mat2 R = Pose2(0, 0, d.z()).rotation();
+    const Vec2 t = c - R * c + d.head<2>();
+    *U = make_transform(t.x(), t.y(), d.z());
+    step_size_ = d.head<2>().norm() + std::abs(d.z()) * spread;
     return true;
   }
+
+  double step_size() const { return step_size_; }
 
   // Covariance of (x, y, theta) at T from the final correspondences.
   Mat3 covariance(const Mat3& T) const {
@@ -231,6 +247,7 @@ class Aligner {
   std::vector<double> weights_;
   double fitness_ = 0.0;
   double rmse_ = 0.0;
+  double step_size_ = 0.0;
 };
 
 void check_options(const IcpOptions& o) {
@@ -355,13 +372,6 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
   const NearestGrid* gated = opt.max_distance <= g.radius() ? &g : nullptr;
   Aligner al(tree_, gated, normals, lines, line_w, source, opt);
   const bool p2l = opt.method == IcpMethod::PointToLine;
-  // Median distance of the source points from their origin: how far a rotation moves them.
-  double reach = 0.0;
-  if (p2l) {
-    Eigen::VectorXd r = transform_points(init, source).rowwise().norm();
-    std::nth_element(r.data(), r.data() + r.size() / 2, r.data() + r.size());
-    reach = r[r.size() / 2];
-  }
   Mat3 T = init;
   std::vector<Mat3, Eigen::aligned_allocator<Mat3>> history{init};
   al.correspond(T);
@@ -371,9 +381,7 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
     // A Gauss-Newton step that moves the scan's typical point farther than three gates is
     // not trusted (poor normals, few correspondences): take the closed-form point-to-point
     // step instead, which cannot overshoot.
-    if (p2l && ok &&
-        std::hypot(U(0, 2), U(1, 2)) + std::abs(std::atan2(U(1, 0), U(0, 0))) * reach > 3.0 * opt.max_distance)
-      ok = al.point_to_point_update(&U);
+    if (p2l && ok && al.step_size() > 3.0 * opt.max_distance) ok = al.point_to_point_update(&U);
     if (!ok) break;  // no usable correspondences: not converged
     T = U * T;
     auto close = [&](const Mat3& A, const Mat3& B) {

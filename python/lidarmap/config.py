@@ -117,10 +117,11 @@ class EkfConfig:
 
 @dataclass
 class GridConfig:
-    """The occupancy grid (see :class:`lidarmap.OccupancyGrid`)."""
+    """The occupancy grid (see :class:`lidarmap.OccupancyGrid`). The default preset's 20 mm
+    cells halve the thesis's 40 mm quantisation of obstacle distances."""
 
     size: float = 4.0
-    resolution: float = 0.04
+    resolution: float = 0.02
     p_occ: float = 0.6
     p_free: float = 0.4
     clamp: float = 10.0

@@ -69,6 +69,7 @@ class OccupancyGrid:
         every cell keeping its place) instead of clipping the rays. For long logs.
     max_size : the largest side (m) a growable grid may reach; a scan that would need more is
         refused with ValueError and leaves the grid unchanged.
+    center : (x, y) m the grid is centred on, rounded to whole cells (default: the origin).
 
     Calls are serialised by a lock, and the C++ work runs without the GIL, so other Python
     threads (a socket reader, a plot) keep running during an update.
@@ -84,13 +85,25 @@ class OccupancyGrid:
         clamp: float = 10.0,
         growable: bool = False,
         max_size: float = 100.0,
+        center=(0.0, 0.0),
     ) -> None:
         size = positive(size, "size", "m")
         resolution = positive(resolution, "resolution", "m")
         args = self._check_options(p_occ, p_free, clamp, growable, max_size)
         if growable and args[-1] < size:
             raise ValueError(f"max_size must be at least size ({size} m), got {max_size}")
+        c = np.asarray(center, dtype=np.float64)
+        if c.shape != (2,) or not np.isfinite(c).all():
+            raise ValueError(f"center must be a finite point (x m, y m), got {center!r}")
         self._g = _core.OccupancyGrid(size, resolution, *args)
+        if c.any():
+            # The same number of cells, moved by whole cells so that the grid stays on the
+            # lattice of a grid centred on the origin (cell edges at multiples of resolution
+            # from -size/2).
+            x0, y0 = self._g.origin_x, self._g.origin_y
+            shift = np.round(c / resolution) * resolution
+            rows, cols = self._g.rows, self._g.cols
+            self._g = _core.OccupancyGrid(int(rows), int(cols), resolution, float(x0 + shift[0]), float(y0 + shift[1]), *args)
         self._lock = threading.Lock()
 
     @staticmethod

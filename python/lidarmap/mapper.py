@@ -98,7 +98,8 @@ class Mapper:
         self.ekf = EKF(self.start, P0=c.ekf.P0, Q=c.ekf.Q, R=c.ekf.R)
         g = c.grid
         self.grid = OccupancyGrid(g.size, g.resolution, p_occ=g.p_occ, p_free=g.p_free, clamp=g.clamp,
-                                  growable=g.growable, max_size=g.max_size)
+                                  growable=g.growable, max_size=g.max_size,
+                                  center=self.start[:2] if g.growable else (0.0, 0.0))
         self.stats = MapperStats()
         self._dead_reckoning = self.start.copy()  # the "predicted" pose: control input alone
         self._t: Optional[float] = None  # time the filter's state refers to, s

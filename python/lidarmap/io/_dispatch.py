@@ -27,10 +27,11 @@ class LogFormat:
 
 
 def _read_lidarmap(path, **options) -> LaserLog:
-    # Place of lidarmap's own log format (lidarmap.log): its reader is wired in here.
-    raise NotImplementedError(
-        f"{path}: reading lidarmap's own log format is not available in this version; "
-        f"formats that can be read: {', '.join(n for n in FORMATS if n != 'lidarmap')}"
+    # lidarmap's own logs hold time-stamped sample streams, not scans: they read into a
+    # Recording (lidarmap.log.read_log), and lidarmap.pipeline.replay takes either.
+    raise LogFormatError(
+        f"{path}: a lidarmap log holds sample streams, not scans: read it with lidarmap.log.read_log, "
+        f"or map it with lidarmap.pipeline.replay / `lidarmap replay`"
     )
 
 
@@ -41,7 +42,8 @@ FORMATS: dict[str, LogFormat] = {
                             (".dat",), read_breezyslam),
     "x4": LogFormat("x4", "YDLIDAR X4 dataset: comma-separated pose change and 360-degree ranges",
                     (".dat",), read_x4),
-    "lidarmap": LogFormat("lidarmap", "lidarmap's own log (lidarmap.log)", (".log",), _read_lidarmap),
+    "lidarmap": LogFormat("lidarmap", "lidarmap's own log (lidarmap.log): sample streams, read by lidarmap.log",
+                          (".lmlog", ".lmlog.gz"), _read_lidarmap),
 }
 
 _CARMEN_MESSAGE = re.compile(r"^[A-Z][A-Z0-9_]*$")

@@ -1,0 +1,144 @@
+"""Offline entry points: map a virtual scenario or a recorded log with the :class:`Mapper`.
+
+Both go through the same :class:`~lidarmap.mapper.Mapper` as live mapping: a recording's
+streams are fed in chunks, exactly as a link delivers them; a scan-level log's scans go
+through :meth:`Mapper.add_scan`.
+"""
+from __future__ import annotations
+
+import gzip
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Optional, Union
+
+import numpy as np
+
+from .config import MapperConfig
+from .mapper import Mapper
+from .recording import Recording
+
+__all__ = ["MappingRun", "is_lidarmap_log", "replay", "run_scenario", "adapt_to_sensor"]
+
+
+@dataclass
+class MappingRun:
+    """What a mapping run produced: the mapper (grid, trajectories, stats), the ground
+    truth (N, 4) [t, x, y, theta] where known, and facts about the input."""
+
+    mapper: Mapper
+    groundtruth: Optional[np.ndarray] = None
+    info: Dict[str, Any] = field(default_factory=dict)
+
+
+def is_lidarmap_log(path: Union[str, Path]) -> bool:
+    """True when ``path`` starts with lidarmap's log magic (plain or gzip-compressed)."""
+    from .log import MAGIC
+
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+    if head[:2] == b"\x1f\x8b":
+        try:
+            with gzip.open(path, "rb") as g:
+                head = g.read(len(MAGIC))
+        except OSError:
+            return False
+    return head == MAGIC
+
+
+def _truth_of(rec: Recording) -> Optional[np.ndarray]:
+    if len(rec.truth) == 0:
+        return None
+    return np.stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta], axis=1)
+
+
+def feed_recording(mapper: Mapper, rec: Recording, *, chunk: float = 1.0, progress: bool = False) -> None:
+    """Feed ``rec`` to ``mapper`` in chunks of ``chunk`` seconds (as a live link would)."""
+    t_end = rec.duration
+    edges = np.arange(0.0, t_end + chunk, chunk)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=float(t_end), unit="s", desc="mapping", bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+    for a, b in zip(edges[:-1], edges[1:]):
+        mapper.feed(rec.between(a, b))
+        if bar is not None:
+            bar.update(min(b, t_end) - bar.n)
+    mapper.finish()
+    if bar is not None:
+        bar.close()
+
+
+def run_scenario(name: str, *, config: Optional[MapperConfig] = None, seed: int = 0, progress: bool = False) -> MappingRun:
+    """Simulate scenario ``name`` (see :func:`lidarmap.sim.load_scenario`) and map it."""
+    from .sim import load_scenario
+
+    sc = load_scenario(name)
+    rec = sc.run(seed=seed)
+    mapper = Mapper(config, start=sc.start)
+    feed_recording(mapper, rec, progress=progress)
+    return MappingRun(mapper, _truth_of(rec), {"scenario": sc, "recording": rec, "duration_s": rec.duration})
+
+
+def adapt_to_sensor(config: MapperConfig, sensor) -> MapperConfig:
+    """A copy of ``config`` with the range limits of a dataset's sensor and a growable grid
+    of at least 5 cm cells, so that either preset can map a building-sized log."""
+    import dataclasses
+
+    scan = dataclasses.replace(config.scan, min_range=max(config.scan.min_range if config.preset_name != "thesis" else 0.0, sensor.min_range),
+                               max_range=float(sensor.max_range))
+    grid = dataclasses.replace(config.grid, growable=True, resolution=max(config.grid.resolution, 0.05))
+    return dataclasses.replace(config, scan=scan, grid=grid)
+
+
+def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, format: Optional[str] = None,
+           adapt: bool = True, max_scans: Optional[int] = None, progress: bool = False) -> MappingRun:
+    """Map a recorded log: lidarmap's own (sample streams) or any :mod:`lidarmap.io` format.
+
+    ``adapt``: for scan-level logs, take the range limits from the log's sensor and use a
+    growable grid (:func:`adapt_to_sensor`). Reference poses the log carries (e.g. the
+    corrected logs' GMapping poses) come back as ``groundtruth``.
+    """
+    import time
+
+    cfg = MapperConfig.preset("default") if config is None else config
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"{p}: no such log file")
+    t0 = time.perf_counter()
+    if format in (None, "lidarmap") and is_lidarmap_log(p):
+        from .log import read_log as read_recording
+
+        rec = read_recording(p)
+        start = rec.meta.get("start", (0.0, 0.0, 0.0))
+        mapper = Mapper(cfg, start=start)
+        feed_recording(mapper, rec, progress=progress)
+        return MappingRun(mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration,
+                                                   "wall_s": time.perf_counter() - t0})
+    from .io import read_log as read_scans
+
+    log = read_scans(p, format)
+    read_s = time.perf_counter() - t0
+    if adapt:
+        cfg = adapt_to_sensor(cfg, log.sensor)
+    n = len(log) if max_scans is None else min(len(log), int(max_scans))
+    start = (0.0, 0.0, 0.0)
+    if log.reference_poses is not None:
+        start = tuple(log.reference_poses[0])
+    elif log.odometry is not None:
+        start = tuple(log.odometry[0])
+    mapper = Mapper(cfg, start=start)
+    it = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, unit="scan", desc="mapping")
+    for k in it:
+        s = log[k]
+        mapper.add_scan(s.time, s.ranges, s.angles, odometry=s.odometry)
+    gt = None
+    if log.reference_poses is not None:
+        gt = np.column_stack([log.times[:n], log.reference_poses[:n]])
+    info = {"format": log.format, "scans": n, "duration_s": float(log.times[n - 1] - log.times[0]) if n else 0.0,
+            "read_s": read_s, "wall_s": time.perf_counter() - t0, "log": log}
+    return MappingRun(mapper, gt, info)
