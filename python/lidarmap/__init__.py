@@ -18,6 +18,8 @@ from .ekf import EKF, EkfParams
 from .grid import OccupancyGrid
 from .recording import Recording
 from .log import LogWriter, read_log, write_log
+from .config import MapperConfig
+from .mapper import Mapper
 from .x4 import X4Decoder, X4Packet
 from .protocol import CommandGuard, FrameDecoder
 from . import protocol, x4
@@ -45,6 +47,8 @@ __all__ = [
     "IcpResult",
     "OccupancyGrid",
     "LogWriter",
+    "Mapper",
+    "MapperConfig",
     "Recording",
     "compose",
     "evaluation",
