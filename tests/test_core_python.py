@@ -1,0 +1,166 @@
+"""The core from Python: ICP against Open3D, the EKF against the thesis's Algorithm 2, SE(2), bad input."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import lidarmap
+from lidarmap import EKF, EkfParams
+from lidarmap._validate import as_points
+from lidarmap.ekf import motion_jacobian, motion_model
+from lidarmap.synthetic import scan_sequence
+
+
+@pytest.fixture(scope="module")
+def pairs():
+    return scan_sequence(12, n=600, noise=0.01, seed=3)
+
+
+def test_point_to_point_equals_open3d(pairs):
+    o3d = pytest.importorskip("open3d")
+    reg = o3d.pipelines.registration
+    scans, _ = pairs
+
+    def cloud(p):
+        c = o3d.geometry.PointCloud()
+        c.points = o3d.utility.Vector3dVector(np.c_[p, np.zeros(len(p))])
+        return c
+
+    for k in range(len(scans) - 1):
+        r = reg.registration_icp(cloud(scans[k + 1]), cloud(scans[k]), 0.04, np.eye(4),
+                                 reg.TransformationEstimationPointToPoint(), reg.ICPConvergenceCriteria(max_iteration=500))
+        ours = lidarmap.icp(scans[k + 1], scans[k])
+        T = np.asarray(r.transformation)
+        np.testing.assert_allclose(ours.matrix[:2, 2], T[:2, 3], atol=1e-6)
+        assert ours.pose[2] == pytest.approx(np.arctan2(T[1, 0], T[0, 0]), abs=1e-6)
+        assert ours.fitness == pytest.approx(r.fitness, abs=1e-9)
+        assert ours.rmse == pytest.approx(r.inlier_rmse, abs=1e-9)
+
+
+def test_icp_recovers_motion_and_point_to_line_needs_fewer_iterations(pairs):
+    scans, motions = pairs
+    it_pp, it_pl = [], []
+    for k in range(len(motions)):
+        for method, its in (("point_to_point", it_pp), ("point_to_line", it_pl)):
+            r = lidarmap.icp(scans[k + 1], scans[k], method=method)
+            assert r.converged
+            assert np.hypot(*(r.pose[:2] - motions[k][:2])) < 0.006
+            assert abs(lidarmap.wrap_angle(r.pose[2] - motions[k][2])) < 0.006
+            its.append(r.iterations)
+    assert np.median(it_pl) * 3 <= np.median(it_pp)
+
+
+def test_icp_exact_correspondences_and_matcher_reuse(pairs):
+    scans, _ = pairs
+    truth = np.array([0.012, -0.008, 0.03])
+    src = lidarmap.transform_points(lidarmap.inverse(truth), scans[0])
+    r = lidarmap.icp(src, scans[0], tolerance=1e-12)
+    np.testing.assert_allclose(r.pose, truth, atol=1e-6)
+    m = lidarmap.IcpMatcher(scans[0])
+    for init in (None, (0.01, 0.0, 0.02), np.eye(3), np.eye(4)):
+        a = m.align(src, init=init, method="point_to_line")
+        b = lidarmap.icp(src, scans[0], init=init, method="point_to_line")
+        np.testing.assert_array_equal(a.matrix, b.matrix)
+
+
+def test_icp_layouts_and_zero_copy(pairs):
+    scans, _ = pairs
+    a, b = scans[1], scans[0]
+    assert as_points(a, "a") is a
+    ref = lidarmap.icp(a, b)
+    for variant in (np.asfortranarray(a), a.astype(np.float32), a.tolist()):
+        got = lidarmap.icp(variant, b)
+        np.testing.assert_allclose(got.matrix, lidarmap.icp(np.asarray(variant, dtype=np.float64), b).matrix)
+    np.testing.assert_allclose(lidarmap.icp(np.asfortranarray(a), b).matrix, ref.matrix)
+
+
+def test_icp_bad_input(pairs):
+    scans, _ = pairs
+    a = scans[0]
+    with pytest.raises(ValueError, match="source"):
+        lidarmap.icp(np.c_[a, a[:, :1]], a)
+    with pytest.raises(ValueError, match="target"):
+        lidarmap.icp(a, a[:, 0])
+    with pytest.raises(TypeError, match="source"):
+        lidarmap.icp(np.array([["a", "b"]]), a)
+    bad = a.copy()
+    bad[3, 0] = np.nan
+    with pytest.raises(ValueError, match="source.*NaN"):
+        lidarmap.icp(bad, a)
+    with pytest.raises(ValueError, match="max_distance"):
+        lidarmap.icp(a, a, max_distance=0)
+    with pytest.raises(ValueError, match="method"):
+        lidarmap.icp(a, a, method="plane")
+    with pytest.raises(ValueError, match="kernel"):
+        lidarmap.icp(a, a, kernel="gauss")
+    with pytest.raises(ValueError, match="trim_fraction"):
+        lidarmap.icp(a, a, trim_fraction=1.5)
+    empty = lidarmap.icp(np.zeros((0, 2)), a)
+    assert not empty.converged and empty.fitness == 0.0
+
+
+def _algorithm2(x, P, Q, R, controls, observations, dt=1.0):
+    """The thesis's Algorithm 2 transcribed in NumPy (SPEC.md 3.3), H = I3."""
+    out = []
+    for (v, w), z in zip(controls, observations):
+        th = x[2]
+        x = np.array([x[0] + v * dt * np.cos(th), x[1] + v * dt * np.sin(th), th + w * dt])
+        F = np.array([[1, 0, -v * np.sin(th) * dt], [0, 1, v * np.cos(th) * dt], [0, 0, 1]])
+        P = F @ P @ F.T + Q
+        S = P + R
+        K = P @ np.linalg.inv(S)
+        x = x + K @ (z - x)
+        P = (np.eye(3) - K) @ P
+        out.append((x.copy(), P.copy()))
+    return out
+
+
+def test_ekf_matches_algorithm_2_with_the_thesis_matrices():
+    p = EkfParams.thesis()
+    rng = np.random.default_rng(0)
+    controls = [(0.44, 0.0), (0.0, 0.3), (0.44, -0.1), (0.2, 0.05), (0.0, 0.0)] * 4
+    truth = np.zeros(3)
+    obs = []
+    for v, w in controls:
+        truth = motion_model(truth, v, w, 1.0)
+        obs.append(truth + rng.normal(0, [0.02, 0.02, 0.03]))
+    ref = _algorithm2(np.zeros(3), p.P0, p.Q, p.R, controls, obs)
+    f = EKF.thesis()
+    for (v, w), z, (xr, Pr) in zip(controls, obs, ref):
+        f.predict(v, w, 1.0)
+        f.update(z)
+        np.testing.assert_allclose(f.x, xr, atol=1e-9)
+        np.testing.assert_allclose(f.P, Pr, atol=1e-9)
+
+
+def test_ekf_heading_wrap_jacobian_and_bad_input():
+    f = EKF(x0=(0, 0, np.radians(359.0) - 2 * np.pi), P0=[1e-4] * 3, Q=[0, 0, 0], R=[1e-4] * 3)
+    f.update_heading(np.radians(1.0), 1e-4)  # gyro across 0/360: a 2 degree innovation, not 358
+    assert f.innovation[0] == pytest.approx(np.radians(2.0), abs=1e-12)
+    x, h = np.array([0.3, -0.2, 0.7]), 1e-6
+    F = motion_jacobian(x, 0.4, 0.2, 0.1)
+    Fn = np.column_stack([(motion_model(x + e, 0.4, 0.2, 0.1) - motion_model(x - e, 0.4, 0.2, 0.1)) / (2 * h)
+                          for e in np.eye(3) * h])
+    np.testing.assert_allclose(F, Fn, atol=1e-8)
+    with pytest.raises(ValueError, match="dt"):
+        f.predict(0.1, 0.0, -1.0)
+    with pytest.raises(ValueError, match="R"):
+        EKF(R=[1e-4, 0.0, 1e-4])
+    with pytest.raises(ValueError, match="Q"):
+        EKF(Q=[[1, 0.5, 0], [0, 1, 0], [0, 0, 1]])
+    with pytest.raises(ValueError, match="z"):
+        f.update([0.0, 0.0])
+
+
+def test_se2_helpers():
+    a, b = np.array([1.0, -2.0, 0.7]), np.array([-0.3, 0.5, -2.9])
+    np.testing.assert_allclose(lidarmap.pose_to_matrix(lidarmap.compose(a, b)),
+                               lidarmap.pose_to_matrix(a) @ lidarmap.pose_to_matrix(b), atol=1e-12)
+    np.testing.assert_allclose(lidarmap.compose(a, lidarmap.inverse(a)), 0.0, atol=1e-12)
+    np.testing.assert_allclose(lidarmap.matrix_to_pose(lidarmap.pose_to_matrix(a)), a)
+    w = lidarmap.wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi / 2, 7.0]))
+    np.testing.assert_allclose(w, [np.pi, np.pi, -np.pi / 2, 7.0 - 2 * np.pi])
+    pts, kept = lidarmap.polar_to_cartesian([1.0, 0.0, np.nan, 0.05, 2.0, np.inf], [0, 0.1, 0.2, 0.3, np.pi / 2, 0.5],
+                                            min_range=0.12, max_range=10.0, return_index=True)
+    np.testing.assert_array_equal(kept, [0, 4])
+    np.testing.assert_allclose(pts, [[1.0, 0.0], [0.0, 2.0]], atol=1e-15)
