@@ -126,3 +126,14 @@ def test_cli_demo_writes_every_output(tmp_path, capsys):
     assert "MAE" in capsys.readouterr().out
     assert main(["eval", str(out / "trajectory_corrected.tum"), "--groundtruth", str(out / "trajectory_groundtruth.tum")]) == 0
     assert main(["replay", str(tmp_path / "missing.clf")]) == 2
+
+
+def test_large_maps_keep_one_cell_walls_when_drawn():
+    from lidarmap.plots import _pooled
+
+    p = np.full((3000, 2000), 0.2)
+    p[1234, :] = 0.9  # a one-cell wall
+    q = _pooled(p)
+    assert max(q.shape) <= 800 and q.max() == pytest.approx(0.9) and q.min() == pytest.approx(0.2)
+    small = np.random.default_rng(0).random((100, 100))
+    assert _pooled(small) is small

@@ -72,6 +72,9 @@ class IcpConfig:
         local map after the robot moved this far or turned this much.
     local_map_keyframes : keyframes kept in the local map.
     voxel : the local map keeps one point per voxel of this side, m.
+    coarse_distance : when set, a point-to-point alignment with this gate (m) and a Cauchy
+        kernel first, so that a poor prediction (odometry heading during fast turns) still
+        lands in the fine alignment's basin; None: the fine alignment alone.
     """
 
     mode: str = "scan_to_map"
@@ -87,6 +90,7 @@ class IcpConfig:
     keyframe_angle: float = 0.1
     local_map_keyframes: int = 20
     voxel: float = 0.02
+    coarse_distance: Optional[float] = None
 
 
 @dataclass
@@ -117,13 +121,18 @@ class EkfConfig:
 
 @dataclass
 class GridConfig:
-    """The occupancy grid (see :class:`lidarmap.OccupancyGrid`). The default preset's 20 mm
-    cells halve the thesis's 40 mm quantisation of obstacle distances."""
+    """The occupancy grid (see :class:`lidarmap.OccupancyGrid`).
+
+    The default preset's 20 mm cells halve the thesis's 40 mm quantisation of obstacle
+    distances, and its hits weigh four times a pass (p_occ 0.7: +0.85, p_free 0.45: -0.20),
+    as mapping systems do (Cartographer: 0.55 / 0.49): with the thesis's symmetric 0.6 / 0.4
+    a wall seen at a grazing angle by slightly misregistered scans is erased by the rays
+    that pass through it."""
 
     size: float = 4.0
     resolution: float = 0.02
-    p_occ: float = 0.6
-    p_free: float = 0.4
+    p_occ: float = 0.7
+    p_free: float = 0.45
     clamp: float = 10.0
     growable: bool = True
     max_size: float = 200.0
@@ -175,7 +184,7 @@ class MapperConfig:
                 ekf=EkfConfig(P0=[0.01 * _MM2, 0.01 * _MM2, 0.01], Q=[1.0 * _MM2, 1.0 * _MM2, 0.001],
                               R=[400.0 * _MM2, 400.0 * _MM2, 0.001], r_from_icp=False, gyro_variance=None,
                               heading_from="gyro"),
-                grid=GridConfig(size=4.0, resolution=0.04, growable=False),
+                grid=GridConfig(size=4.0, resolution=0.04, p_occ=0.6, p_free=0.4, growable=False),
             )
         raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
 
@@ -241,6 +250,8 @@ class MapperConfig:
         _check(0.0 <= i.min_fitness <= 1.0, "icp.min_fitness", "in [0, 1]")
         _check(i.max_rmse > 0, "icp.max_rmse", "> 0 (m)")
         _check(int(i.local_map_keyframes) >= 1, "icp.local_map_keyframes", ">= 1")
+        _check(i.coarse_distance is None or float(i.coarse_distance) > i.max_distance, "icp.coarse_distance",
+               "null or larger than icp.max_distance (m)")
         for name, nonneg in (("P0", False), ("Q", True), ("R", False), ("r_floor", True)):
             v = np.asarray(getattr(e, name), dtype=float)
             _check(v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),

@@ -42,7 +42,7 @@ from . import _core
 from .config import MapperConfig
 from .ekf import EKF
 from .grid import OccupancyGrid
-from .icp import IcpMatcher, IcpResult, icp
+from .icp import IcpMatcher, IcpResult
 from .recording import VELOCITY_COMMAND, LidarSamples, Recording
 from .se2 import compose, inverse, pose_to_matrix, wrap_angle
 from ._validate import as_pose, as_vector
@@ -123,7 +123,7 @@ class Mapper:
         self._t_acc = np.eye(3)  # the thesis's accumulated scan-to-scan transform (eq. 28)
         self._keyframes: Deque[np.ndarray] = deque(maxlen=c.icp.local_map_keyframes)
         self._keyframe_pose: Optional[np.ndarray] = None
-        self._matcher: Optional[IcpMatcher] = None
+        self._matcher: Optional[tuple] = None  # (fine, coarse) matchers of the local map
         self._last_log_odometry: Optional[np.ndarray] = None
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
@@ -431,13 +431,22 @@ class Mapper:
         self._covariances.append(self.ekf.P)
         return 1
 
-    def _icp(self, source: np.ndarray, target_or_matcher, init) -> IcpResult:
+    def _icp(self, source: np.ndarray, target, init, matchers=None) -> IcpResult:
+        """Align ``source`` to ``target`` (coarse stage first when configured); ``matchers``:
+        the (fine, coarse) IcpMatchers of ``target`` when the caller keeps them (a matcher's
+        search grid is sized by the first gate it is asked for, so each stage has its own)."""
         i = self.config.icp
-        kw = dict(init=init, max_distance=i.max_distance, max_iterations=i.max_iterations, tolerance=i.tolerance,
-                  method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
-        if isinstance(target_or_matcher, IcpMatcher):
-            return target_or_matcher.align(source, **kw)
-        return icp(source, target_or_matcher, **kw)
+        m, mc = matchers if matchers is not None else (IcpMatcher(target), None)
+        if i.coarse_distance is not None:
+            # The coarse stage works on 10 cm voxels of both clouds: a wide gate over full
+            # density would cost more than the fine alignment.
+            mc = mc if mc is not None else IcpMatcher(_voxel(target, 0.1))
+            coarse = mc.align(_voxel(source, 0.1), init=init, max_distance=i.coarse_distance, max_iterations=30, tolerance=1e-4,
+                             method="point_to_point", kernel="cauchy", kernel_scale=0.5 * i.coarse_distance)
+            if coarse.correspondences >= 10:
+                init = coarse.matrix
+        return m.align(source, init=init, max_distance=i.max_distance, max_iterations=i.max_iterations,
+                       tolerance=i.tolerance, method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
 
     def _trust(self, r: IcpResult) -> bool:
         i = self.config.icp
@@ -487,7 +496,7 @@ class Mapper:
         """ICP against the local map of recent keyframes, from the EKF's prediction."""
         trusted = False
         if self._matcher is not None:
-            r = self._icp(pts, self._matcher, pose_to_matrix(self.ekf.x))
+            r = self._icp(pts, None, pose_to_matrix(self.ekf.x), self._matcher)
             if self._trust(r):
                 self._update(_pose_of(r.matrix), self._observation_noise(r), t)
                 trusted = True
@@ -496,7 +505,9 @@ class Mapper:
             world = _core.transform_points(pose_to_matrix(pose), np.ascontiguousarray(pts))
             self._keyframes.append(world)
             self._keyframe_pose = pose
-            self._matcher = IcpMatcher(_voxel(np.concatenate(list(self._keyframes)), self.config.icp.voxel))
+            local_map = _voxel(np.concatenate(list(self._keyframes)), self.config.icp.voxel)
+            coarse = IcpMatcher(_voxel(local_map, 0.1)) if self.config.icp.coarse_distance is not None else None
+            self._matcher = (IcpMatcher(local_map), coarse)
             self.stats.keyframes += 1
         return trusted
 

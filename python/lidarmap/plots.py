@@ -25,8 +25,8 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
         fig, ax = plt.subplots(figsize=(6.4, 5.6))
     else:
         fig = ax.figure
-    im = ax.imshow(grid.probability(), cmap="gray_r", origin="lower", extent=grid.extent, vmin=0.0, vmax=1.0,
-                   interpolation="nearest")
+    im = ax.imshow(_pooled(grid.probability()), cmap="gray_r", origin="lower", extent=grid.extent, vmin=0.0,
+                   vmax=1.0, interpolation="nearest")
     if colorbar:
         fig.colorbar(im, ax=ax, label="occupancy probability", fraction=0.046, pad=0.04)
     plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, robot=robot)
@@ -36,6 +36,19 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
     if title:
         ax.set_title(title)
     return fig
+
+
+def _pooled(p: np.ndarray, max_pixels: int = 800) -> np.ndarray:
+    """A large map shrunk for display by blocks: a block shows its highest probability when
+    it holds an occupied cell, else its lowest, so that one-cell walls stay visible (plain
+    resampling averages them away)."""
+    k = int(np.ceil(max(p.shape) / max_pixels))
+    if k <= 1:
+        return p
+    rows, cols = (p.shape[0] // k) * k, (p.shape[1] // k) * k
+    b = p[:rows, :cols].reshape(rows // k, k, cols // k, k)
+    hi, lo = b.max(axis=(1, 3)), b.min(axis=(1, 3))
+    return np.where(hi > 0.5, hi, lo)
 
 
 def _xy(traj) -> Optional[np.ndarray]:
