@@ -462,10 +462,10 @@ def test_detect_formats_of_the_real_files():
     assert detect_format(dataset(X4_A)) == "x4"
 
 
-def test_formats_table_and_lidarmap_placeholder(tmp_path):
+def test_formats_table_and_lidarmap_logs_point_to_their_reader(tmp_path):
     assert set(FORMATS) == {"carmen", "breezyslam", "x4", "lidarmap"}
     path = write(tmp_path, "lidarmap.log", "anything\n")
-    with pytest.raises(NotImplementedError, match="lidarmap's own log format is not available"):
+    with pytest.raises(LogFormatError, match="lidarmap.log.read_log"):
         read_log(path, format="lidarmap")
     with pytest.raises(ValueError, match="format must be one of"):
         read_log(path, format="rosbag")

@@ -378,10 +378,10 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
   for (int it = 0; it < opt.max_iterations; ++it) {
     Mat3 U;
     bool ok = p2l ? al.point_to_line_update(&U) : al.point_to_point_update(&U);
-    // A Gauss-Newton step that moves the scan's typical point farther than three gates is
+    // A Gauss-Newton step that moves the scan's typical point farther than 1.5 gates is
     // not trusted (poor normals, few correspondences): take the closed-form point-to-point
     // step instead, which cannot overshoot.
-    if (p2l && ok && al.step_size() > 3.0 * opt.max_distance) ok = al.point_to_point_update(&U);
+    if (p2l && ok && al.step_size() > 1.5 * opt.max_distance) ok = al.point_to_point_update(&U);
     if (!ok) break;  // no usable correspondences: not converged
     T = U * T;
     auto close = [&](const Mat3& A, const Mat3& B) {

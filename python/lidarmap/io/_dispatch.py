@@ -30,8 +30,8 @@ def _read_lidarmap(path, **options) -> LaserLog:
     # lidarmap's own logs hold time-stamped sample streams, not scans: they read into a
     # Recording (lidarmap.log.read_log), and lidarmap.pipeline.replay takes either.
     raise LogFormatError(
-        f"{path}: a lidarmap log holds sample streams, not scans: read it with lidarmap.log.read_log, "
-        f"or map it with lidarmap.pipeline.replay / `lidarmap replay`"
+        path, None, "a lidarmap log holds sample streams, not scans: read it with lidarmap.log.read_log, "
+        "or map it with lidarmap.pipeline.replay / `lidarmap replay`"
     )
 
 
