@@ -45,7 +45,7 @@ $(VENV)/.tools: pyproject.toml
 
 # The editable install rebuilds the extension incrementally in build/ when sources change.
 setup: deps $(VENV)/.tools
-	$(VPY) -m pip install -q --no-build-isolation -e ".[test,bench]"
+	$(VPY) -m pip install -q --no-build-isolation -e ".[test,bench,serial]"
 
 # ---------------------------------------------------------------- the two commands
 demo: setup

@@ -1,0 +1,219 @@
+"""The live commands of the ``lidarmap`` CLI: ``run``, ``teleop`` and ``sim-robot``.
+
+``add_link_commands(subparsers)`` registers them on the main CLI's argparse subparsers;
+each handler takes the parsed arguments and returns the exit status. ``python -m
+lidarmap.link`` runs them on their own.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import List, Optional
+
+__all__ = ["add_link_commands", "main"]
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 0-65535, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 0-65535, got {text!r}")
+    return value
+
+
+def _address(text: str):
+    from .client import parse_address
+
+    try:
+        return parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _link_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--protocol", choices=("auto", "text", "framed"), default="auto",
+                   help="auto: frames if the robot answers a PING with frames, else the thesis's text lines")
+    p.add_argument("--key", help="pre-shared key of the robot (UTF-8 text, 1-64 bytes; framed protocol)")
+    p.add_argument("--record", type=Path, metavar="LOG", help="write everything received to this lidarmap log")
+
+
+def add_link_commands(subparsers) -> None:
+    """Register ``run``, ``teleop`` and ``sim-robot`` on an argparse subparsers object."""
+    p = subparsers.add_parser("run", help="map live from the robot (TCP) or from an X4 on a serial port",
+                              description="Live mapping: the robot's stream (or an X4 on a USB-serial adapter) "
+                                          "into the mapper; writes the same outputs as demo into --out.")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--connect", type=_address, metavar="HOST:PORT", help="the robot's address (thesis: port 80)")
+    src.add_argument("--serial", metavar="PORT", help="an X4 on a serial port (128000 baud), e.g. /dev/ttyUSB0")
+    _link_options(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for map.pgm/yaml/png, trajectories")
+    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: at Ctrl-C)")
+    p.add_argument("--preset", default="default", help="mapper preset: default or thesis")
+    p.add_argument("--config", type=Path, metavar="FILE", help="mapper configuration YAML (instead of --preset)")
+    p.add_argument("--no-window", action="store_true", help="do not show the map while it grows")
+    p.set_defaults(func=run_command)
+
+    p = subparsers.add_parser("teleop", help="drive the robot with the arrow keys (Esc stops, q quits)",
+                              description="Arrow keys: 1 forward, 2 backward, 3 left, 4 right; Esc or space: 0 "
+                                          "stop; q quits. A stop is sent on exit and on Ctrl-C.")
+    p.add_argument("--connect", type=_address, required=True, metavar="HOST:PORT")
+    _link_options(p)
+    p.set_defaults(func=teleop_command)
+
+    p = subparsers.add_parser("sim-robot", help="the virtual robot behind a TCP server",
+                              description="Serve a simulated scenario as the robot's ESP32 would, in real time "
+                                          "times --rate, bound to 127.0.0.1 unless --host says otherwise.")
+    p.add_argument("--scenario", required=True, help="a shipped scenario name or a scenario YAML file")
+    p.add_argument("--port", type=_port, required=True, help="TCP port (0: any free port, printed)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--protocol", choices=("text", "framed"), default="framed",
+                   help="text: the thesis's ESP32 program; framed: lidarmap's (text until the PC sends a frame)")
+    p.add_argument("--rate", type=_positive, default=1.0, help="simulated seconds per second (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulation (default 0)")
+    p.add_argument("--key", help="pre-shared key that motion commands must carry (UTF-8 text, 1-64 bytes)")
+    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: at Ctrl-C)")
+    p.set_defaults(func=sim_robot_command)
+
+
+def _open_link(args):
+    from .client import RobotLink
+
+    host, port = args.connect
+    return RobotLink(host, port, protocol=args.protocol, key=args.key, record=args.record)
+
+
+def run_command(args) -> int:
+    """``lidarmap run``: live mapping into ``--out``."""
+    try:
+        from ..config import MapperConfig
+        from ..mapper import Mapper
+    except ImportError as exc:
+        print(f"lidarmap run: the mapper is not available ({exc})", file=sys.stderr)
+        return 2
+    from .live import LiveView, map_live
+
+    try:
+        cfg = MapperConfig.from_yaml(args.config) if args.config else MapperConfig.preset(args.preset)
+    except (OSError, ValueError) as exc:
+        print(f"lidarmap run: {exc}", file=sys.stderr)
+        return 2
+    try:
+        if args.connect is not None:
+            if args.key is not None and args.protocol == "text":
+                raise ValueError("--key needs the framed protocol (--protocol auto or framed)")
+            source = _open_link(args)
+            where = "%s:%d" % args.connect
+        else:
+            from .x4serial import X4Serial
+
+            source = X4Serial(args.serial, record=args.record)
+            where = args.serial
+    except ImportError as exc:
+        print(f"lidarmap run: {exc}", file=sys.stderr)
+        return 2
+    except (OSError, ValueError) as exc:  # ConnectionError, a missing port, an existing --record file
+        print(f"lidarmap run: {exc}", file=sys.stderr)
+        return 1
+    try:
+        mapper = Mapper(cfg, start=(0.0, 0.0, 0.0))
+        view = None if args.no_window else LiveView(mapper)
+        print(f"lidarmap run: mapping from {where}" + ("" if args.duration else " (Ctrl-C to stop)"), flush=True)
+        summary = map_live(source, mapper, duration=args.duration, view=view)
+    finally:
+        source.close()
+    args.out.mkdir(parents=True, exist_ok=True)
+    mapper.save(args.out)
+    stats = source.stats()
+    print(f"lidarmap run: {summary['revolutions']} revolutions, {summary['lidar_samples']} samples in "
+          f"{summary['seconds']:.1f} s; dropped {stats.get('dropped_bytes', 0)} bytes, "
+          f"{stats.get('reconnects', 0)} reconnections; outputs in {args.out}")
+    if args.record is not None:
+        print(f"lidarmap run: recorded to {args.record}")
+    return 0
+
+
+def teleop_command(args) -> int:
+    """``lidarmap teleop``: the arrow keys drive the robot."""
+    import curses
+
+    from .teleop import curses_keys, teleop
+
+    if not sys.stdin.isatty():
+        print("lidarmap teleop: needs a terminal (stdin is not a tty)", file=sys.stderr)
+        return 2
+    try:
+        link = _open_link(args)
+    except (OSError, ValueError) as exc:
+        print(f"lidarmap teleop: {exc}", file=sys.stderr)
+        return 1
+
+    def session(screen) -> int:
+        def show(key, code) -> None:
+            s = link.stats()
+            screen.erase()
+            screen.addstr(0, 0, f"lidarmap teleop  {link.host}:{link.port}  protocol {link.protocol}")
+            screen.addstr(1, 0, "arrows: drive   Esc/space: stop   q: quit")
+            screen.addstr(3, 0, f"last command {code if code is not None else '-'}   samples {s['lidar_samples']}   "
+                                f"dropped bytes {s['dropped_bytes']}   reconnects {s['reconnects']}")
+            screen.refresh()
+
+        show(None, None)
+        return teleop(link, curses_keys(screen), on_step=show)
+
+    try:
+        curses.wrapper(session)
+    except KeyboardInterrupt:
+        pass  # teleop() has sent the stop
+    finally:
+        link.close()
+    return 0
+
+
+def sim_robot_command(args) -> int:
+    """``lidarmap sim-robot``: serve a scenario until Ctrl-C, SIGTERM or --duration."""
+    from ..sim import load_scenario
+    from .server import SimRobotServer
+
+    try:
+        scenario = load_scenario(args.scenario)
+        server = SimRobotServer(scenario.simulator(args.seed), host=args.host, port=args.port,
+                                protocol=args.protocol, rate=args.rate, key=args.key)
+        server.start()
+    except (OSError, ValueError) as exc:
+        print(f"lidarmap sim-robot: {exc}", file=sys.stderr)
+        return 1
+    done = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: done.set())
+    print(f"lidarmap sim-robot: scenario {scenario.name} on {server.address} ({args.protocol} protocol"
+          f"{', key required' if args.key else ''}, rate {args.rate:g})", flush=True)
+    try:
+        done.wait(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return 0
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """``python -m lidarmap.link COMMAND ...``."""
+    parser = argparse.ArgumentParser(prog="python -m lidarmap.link", description=__doc__.splitlines()[0])
+    add_link_commands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)

@@ -1,0 +1,658 @@
+"""The host side of the robot link: a TCP client for the thesis's text protocol and
+lidarmap's framed protocol (``firmware/PROTOCOL.md``).
+
+>>> with RobotLink("127.0.0.1", 8080, record="run.lmlog") as link:
+...     link.command(1)                  # forward; heartbeats keep it alive
+...     chunk = link.poll(0.5)           # a lidarmap.Recording of what arrived
+...     link.stop()
+
+Time bases. Framed protocol: every time is the robot's clock in seconds (its microsecond
+clock / 1e6; if the robot's clock restarts -- a reboot -- the link shifts it so that times
+keep increasing). Text protocol: the robot sends no time, so each sample is stamped when
+its bytes arrive, in seconds of the host's monotonic clock since the link was created.
+Commands the host sends appear in the ``commands`` stream on the same time base (in
+framed mode through the clock offset measured with PING/PONG).
+"""
+from __future__ import annotations
+
+import math
+import select
+import socket
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, Deque, Dict, List, Optional, Tuple, Union
+
+import numpy as np
+
+from .. import protocol as proto
+from ..recording import VELOCITY_COMMAND, Commands, Recording
+from ._outbox import PUBLISH_INTERVAL, Outbox, Streams
+from .text import TextLineParser, command_line, x4_to_bearing
+
+__all__ = ["LinkClosed", "RobotLink", "parse_address"]
+
+_PROTOCOLS = ("auto", "text", "framed")
+_HEARTBEAT_INTERVAL = 0.1   # s; PROTOCOL.md: at least every 200 ms while a motion command is active
+_RECV_SIZE = 65536
+_SEQ_EPOCH = 1704067200     # 2024-01-01 UTC, s
+_SEQ_PER_SECOND = 16        # frames per second of wall clock that the starting sequence number allows
+_REPLAY_JUMP = 1 << 16      # sequence numbers skipped when the robot reports a replay
+_OFFSET_SAMPLES = 8         # PONGs kept for the clock offset (the one with the shortest round trip wins)
+
+
+class LinkClosed(ConnectionError):
+    """The link is closed or the robot has gone and reconnection is off."""
+
+
+def parse_address(text: str) -> Tuple[str, int]:
+    """``"HOST:PORT"`` -> (host, port); raises ValueError naming what is wrong."""
+    if not isinstance(text, str) or ":" not in text:
+        raise ValueError(f"address must be HOST:PORT, got {text!r}")
+    host, _, port = text.rpartition(":")
+    host = host.strip("[]")
+    if not host:
+        raise ValueError(f"address must be HOST:PORT with a host, got {text!r}")
+    try:
+        number = int(port)
+    except ValueError:
+        raise ValueError(f"the port in {text!r} must be a number 1-65535") from None
+    if not 1 <= number <= 65535:
+        raise ValueError(f"the port in {text!r} must be 1-65535")
+    return host, number
+
+
+def _key_bytes(key: Union[None, str, bytes, bytearray]) -> Optional[bytes]:
+    if key is None:
+        return None
+    if isinstance(key, str):
+        key = key.encode("utf-8")
+    if not isinstance(key, (bytes, bytearray)) or not 1 <= len(key) <= 64:
+        raise ValueError("key must be 1 to 64 bytes (a str is taken as UTF-8), or None for an open robot")
+    return bytes(key)
+
+
+def _initial_seq() -> int:
+    """A first sequence number above those of earlier sessions: a keyed robot refuses
+    commands whose number is not above the last one it accepted, and it remembers that
+    number until it reboots. 16 per second of wall clock since 2024 (wraps in 2032)."""
+    return max(1, int((time.time() - _SEQ_EPOCH) * _SEQ_PER_SECOND)) & 0xFFFFFFFF
+
+
+class RobotLink:
+    """A connection to the robot (or to ``lidarmap sim-robot``) over TCP.
+
+    Parameters
+    ----------
+    host, port : where the robot listens (the thesis's ESP32: port 80).
+    protocol : ``"auto"`` (send one PING and use frames if the robot answers with frames,
+        else text -- the original ESP32 program), ``"text"`` (never send a frame) or
+        ``"framed"`` (lidarmap's protocol only).
+    key : pre-shared key (1-64 bytes; a str is UTF-8) for motion commands and heartbeats in
+        the framed protocol, or None for an open robot. Needs ``protocol`` auto or framed.
+    record : path of a lidarmap log (:mod:`lidarmap.log`) to write as data arrives; it
+        holds exactly what :meth:`poll` returns and reaches the disk within a second.
+        An existing file is an error unless ``overwrite``.
+    reconnect : after the connection drops, connect again (with back-off) and go on.
+    backoff : (first delay, longest delay) between connection attempts, s; the delay
+        doubles after each failed attempt and starts again after a success.
+    connect_timeout : s for the first connection (made in the constructor, which raises
+        ConnectionError when the robot is not there) and for each later attempt.
+    detect_timeout : in ``auto``, how long to wait for a framed answer to the first PING, s.
+    ping_interval : s between PINGs (clock offset) in framed mode.
+    robot : :class:`lidarmap.sim.RobotParams` whose nominal speeds of the discrete commands
+        fill the ``v``, ``omega`` columns of the commands stream (default: the thesis's robot).
+    meta : extra JSON metadata for the log header.
+
+    The link is thread-safe: a background thread receives, decodes, sends heartbeats and
+    pings and reconnects; any thread may call :meth:`command`, :meth:`drive`,
+    :meth:`stop` and :meth:`poll`. Decoded data is held until :meth:`poll` takes it, so
+    call it regularly. Use as a context manager or call :meth:`close` (which stops a
+    moving robot first).
+    """
+
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        *,
+        protocol: str = "auto",
+        key: Union[None, str, bytes] = None,
+        record: Union[None, str, Path] = None,
+        overwrite: bool = False,
+        reconnect: bool = True,
+        backoff: Tuple[float, float] = (0.05, 2.0),
+        connect_timeout: float = 5.0,
+        detect_timeout: float = 1.0,
+        ping_interval: float = 1.0,
+        robot=None,
+        meta: Optional[Dict[str, Any]] = None,
+    ):
+        if not isinstance(host, str) or not host:
+            raise ValueError(f"host must be a host name or address, got {host!r}")
+        if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+            raise ValueError(f"port must be a whole number 1-65535, got {port!r}")
+        if protocol not in _PROTOCOLS:
+            raise ValueError(f"protocol must be one of {_PROTOCOLS}, got {protocol!r}")
+        self._key = _key_bytes(key)
+        if self._key is not None and protocol == "text":
+            raise ValueError("a key needs the framed protocol: text command lines carry no tag")
+        try:
+            b0, b1 = (float(b) for b in backoff)
+        except (TypeError, ValueError):
+            raise ValueError(f"backoff must be (first delay, longest delay) in s, got {backoff!r}") from None
+        if not (0 < b0 <= b1 and math.isfinite(b1)):
+            raise ValueError(f"backoff must satisfy 0 < first <= longest (s), got {backoff!r}")
+        for name, value in (("connect_timeout", connect_timeout), ("detect_timeout", detect_timeout),
+                            ("ping_interval", ping_interval)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
+        if robot is None:
+            from ..sim.robot import RobotParams
+
+            robot = RobotParams()
+        self._robot = robot
+        self.host, self.port, self.requested_protocol = host, port, protocol
+        self._reconnect = bool(reconnect)
+        self._backoff = (b0, b1)
+        self._connect_timeout = float(connect_timeout)
+        self._detect_timeout = float(detect_timeout)
+        self._ping_interval = float(ping_interval)
+        self._t0 = time.monotonic()
+
+        self.meta: Dict[str, Any] = {
+            "source": "lidarmap.link", "robot": f"{host}:{port}", "protocol": protocol,
+            "time_base": {"framed": "robot clock, s", "text": "arrival, s of the host's monotonic clock since "
+                          "the link started"},
+            "text_protocol": {"quality": "0 (the text protocol sends none)",
+                              "gyro_rate": "NaN (the text protocol sends only the yaw)"},
+            **dict(meta or {}),
+        }
+        # Shared state (self._lock): decoded data, published chunks, counters, clock offset.
+        self._box = Outbox(record, self.meta, overwrite)
+        self._lock = self._box.lock
+        self._pending = self._box.pending
+        self._provisional = Streams()        # text lines received before the protocol is settled
+        self._pending_commands: List[Tuple[float, int, float, float]] = []  # host time, code, v, omega
+        self._counts: Dict[str, int] = {k: 0 for k in (
+            "bytes_received", "connections", "disconnects", "failed_attempts", "lidar_samples", "gyro_readings",
+            "encoder_readings", "text_lines", "bad_lines", "text_dropped_bytes", "frames", "crc_errors",
+            "oversized", "bad_version", "malformed", "unknown", "frame_dropped_bytes", "truncated_bytes",
+            "discarded_text_lines", "commands_sent", "heartbeats_sent", "pings_sent", "pongs",
+            "unexpected_messages")}
+        self._acks: Dict[str, int] = {r: 0 for r in proto.ACK_RESULTS}
+        self._pongs: Deque[Tuple[float, float]] = deque(maxlen=_OFFSET_SAMPLES)  # (round trip s, offset s)
+        self._status: Optional[proto.Status] = None
+        self._offset: Optional[float] = None  # robot clock minus link clock, s (kept across reconnections)
+        self._time_base: Optional[str] = None  # "host" or "robot": fixed by the first protocol settled
+        self._replays = 0                      # replay acks seen (read by the sender, which skips numbers)
+        self._replays_handled = 0
+        self._last_reconnect_time: Optional[float] = None
+
+        # Socket state (self._send_lock guards writes, the sequence number and the motion state).
+        self._send_lock = threading.RLock()
+        self._sock: Optional[socket.socket] = None
+        self._mode: Optional[str] = None     # "detect", "text" or "framed" on the current connection
+        self._settled = threading.Event()
+        self._seq = _initial_seq()
+        self._active: Optional[Tuple[str, tuple]] = None   # the motion command being kept alive
+        self._next_heartbeat = 0.0
+        self._next_ping = 0.0
+        self._connected_at = 0.0
+        self._dropped_at: Optional[float] = None
+
+        # Reader-thread state.
+        self._frames = proto.FrameDecoder()
+        self._text = TextLineParser()
+        self._epoch_us = 0                   # added to the robot's clock after it restarted
+        self._last_robot_us: Optional[int] = None
+        self._check_epoch = False
+        self._closing = threading.Event()
+
+        try:
+            self._connect()
+        except OSError as exc:
+            self._box.close()
+            raise ConnectionError(f"cannot connect to the robot at {host}:{port}: {exc}") from exc
+        self._thread = threading.Thread(target=self._run, name=f"RobotLink {host}:{port}", daemon=True)
+        self._thread.start()
+
+    # ---------------------------------------------------------------- public state
+    def time(self) -> float:
+        """The link's clock: s of the host's monotonic clock since the link was created."""
+        return time.monotonic() - self._t0
+
+    @property
+    def protocol(self) -> Optional[str]:
+        """The protocol on the current connection: "detect" (waiting for the answer to the
+        first PING), "text", "framed", or None while disconnected."""
+        return self._mode
+
+    @property
+    def connected(self) -> bool:
+        return self._sock is not None
+
+    @property
+    def clock_offset(self) -> Optional[float]:
+        """Robot clock minus the link's clock, s (framed protocol; None before the first
+        PONG): the PONG with the shortest round trip among the last 8 (NTP's rule)."""
+        return self._offset
+
+    @property
+    def round_trip(self) -> Optional[float]:
+        """Shortest PING/PONG round trip among the last 8, s (None before the first PONG)."""
+        with self._lock:
+            return min(self._pongs)[0] if self._pongs else None
+
+    @property
+    def status(self) -> Optional[proto.Status]:
+        """The robot's last STATUS message (framed protocol), or None."""
+        return self._status
+
+    @property
+    def last_reconnect_time(self) -> Optional[float]:
+        """s from the last lost connection to the next established one (None before any)."""
+        return self._last_reconnect_time
+
+    def stats(self) -> Dict[str, Any]:
+        """Counters since the link was created: bytes, samples, decoded frames and lines and
+        everything dropped (garbage, bad CRC, oversized length fields, malformed payloads,
+        bad text lines, bytes of frames or lines cut by a disconnection), connections,
+        commands, heartbeats, pings and the robot's acknowledgements by result."""
+        with self._lock:
+            c = dict(self._counts)
+            for name in ("frames", "crc_errors", "oversized", "bad_version", "malformed", "unknown"):
+                c[name] += getattr(self._frames, name)
+            c["frame_dropped_bytes"] += self._frames.dropped_bytes
+            c["text_lines"] += self._text.lines
+            c["bad_lines"] += self._text.bad_lines
+            c["text_dropped_bytes"] += self._text.dropped_bytes
+            c["dropped_bytes"] = c["frame_dropped_bytes"] + c["text_dropped_bytes"] + c["truncated_bytes"]
+            c["reconnects"] = max(0, c["connections"] - 1)
+            c["acks"] = dict(self._acks)
+            return c
+
+    def wait_settled(self, timeout: float) -> bool:
+        """Wait until the protocol of the current connection is known; True if it is."""
+        return self._settled.wait(timeout)
+
+    # ---------------------------------------------------------------- commands
+    def command(self, code: int) -> bool:
+        """Send a thesis command (0 stop, 1 forward, 2 backward, 3 left, 4 right).
+
+        A motion command is kept alive with heartbeats (framed) or by repeating its line
+        (text) every 100 ms until the next command; the robot's watchdog stops it 500 ms
+        after they stop. Returns False when the robot is not connected (nothing was sent).
+        """
+        if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
+            raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
+        code = int(code)
+        v, omega = (0.0, 0.0) if code == 0 else self._robot.command_velocity(code)
+        return self._send_command(("discrete", (code,)), code, v, omega)
+
+    def drive(self, v: float, omega: float) -> bool:
+        """Send a (v m/s, omega rad/s counter-clockwise) command; framed protocol only."""
+        for name, value in (("v", v), ("omega", omega)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if self._sock is not None:
+            self._settled.wait(self._detect_timeout + 1.0)
+        if self._mode == "text":
+            raise ValueError("the text protocol has only the commands 0-4; (v, omega) needs the framed protocol")
+        return self._send_command(("velocity", (float(v), float(omega))), VELOCITY_COMMAND, float(v), float(omega))
+
+    def stop(self) -> bool:
+        """Send a stop (command 0)."""
+        return self.command(0)
+
+    def _send_command(self, kind: Tuple[str, tuple], code: int, v: float, omega: float) -> bool:
+        if self._closing.is_set():
+            raise LinkClosed("the link is closed")
+        if self._sock is None:
+            return False
+        # Before the protocol is known, wait for it: a keyed robot needs the tagged frame.
+        self._settled.wait(self._detect_timeout + 1.0)
+        with self._send_lock:
+            moving = not (kind[0] == "discrete" and kind[1][0] == 0) and not (kind[0] == "velocity" and kind[1] == (0.0, 0.0))
+            if not self._send_motion(kind):
+                return False
+            self._active = kind if moving else None
+            self._next_heartbeat = self.time() + _HEARTBEAT_INTERVAL
+            with self._lock:
+                self._counts["commands_sent"] += 1
+                self._pending_commands.append((self.time(), code, v, omega))
+        return True
+
+    def _send_motion(self, kind: Tuple[str, tuple]) -> bool:
+        """The command's frame or line; the caller holds the send lock."""
+        if self._mode == "framed":
+            if kind[0] == "discrete":
+                return self._send_frame(lambda s, t: proto.encode_discrete_command(s, t, kind[1][0], key=self._key))
+            return self._send_frame(lambda s, t: proto.encode_velocity_command(s, t, *kind[1], key=self._key))
+        if kind[0] != "discrete":
+            return False
+        return self._write(command_line(kind[1][0]))
+
+    def _send_frame(self, build) -> bool:
+        with self._send_lock:
+            if self._replays != self._replays_handled:  # the robot remembers a later number from an earlier session
+                self._replays_handled = self._replays
+                self._seq = (self._seq + _REPLAY_JUMP) & 0xFFFFFFFF
+            frame = build(self._seq, self._host_us())
+            if not self._write(frame):
+                return False
+            self._seq = (self._seq + 1) & 0xFFFFFFFF
+            return True
+
+    def _write(self, data: bytes) -> bool:
+        with self._send_lock:
+            sock = self._sock
+            if sock is None:
+                return False
+            try:
+                sock.sendall(data)
+                return True
+            except OSError:
+                return False  # the reader thread sees the connection go and reconnects
+
+    def _host_us(self) -> int:
+        return int(self.time() * 1e6)
+
+    # ---------------------------------------------------------------- data
+    def poll(self, timeout: float = 0.0) -> Recording:
+        """Everything received since the last call, as a :class:`~lidarmap.recording.Recording`
+        (streams lidar, gyro, encoders, commands; possibly all empty). Waits up to
+        ``timeout`` seconds for data when none is ready. Text protocol: lidar angle rad
+        (counter-clockwise, converted from the X4's clockwise degrees), range m, quality 0
+        (the text protocol sends none); gyro yaw rad, rate NaN (not sent)."""
+        return self._box.poll(timeout, self._publish, self._closing)
+
+    def _publish(self) -> None:
+        """Move decoded rows to the poll queue and the log (caller holds self._lock)."""
+        if self._time_base is None:
+            return  # held until the first protocol (and so the time base) is known
+        self._box.publish(self._take_commands())
+
+    def _take_commands(self) -> Optional[Commands]:
+        """The commands sent so far, on the data's time base; in framed mode they wait for
+        the first clock offset."""
+        if not self._pending_commands:
+            return None
+        shift = 0.0
+        if self._time_base == "robot":
+            if self._offset is None:
+                return None
+            shift = self._offset
+        rows, self._pending_commands = self._pending_commands, []
+        t, code, v, omega = (np.array(c) for c in zip(*rows))
+        return Commands(t=t + shift, code=code, v=v, omega=omega)
+
+    # ---------------------------------------------------------------- connection
+    def _connect(self) -> None:
+        sock = socket.create_connection((self.host, self.port), timeout=self._connect_timeout)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(2.0)  # a robot that stops reading makes sendall fail instead of hang
+        now = self.time()
+        with self._send_lock:
+            self._sock = sock
+            self._connected_at = now
+            self._check_epoch = True
+            with self._lock:
+                self._frames = proto.FrameDecoder()
+                self._text = TextLineParser()
+                self._counts["connections"] += 1
+                self._pongs.clear()  # a new connection may be a rebooted robot
+                if self._dropped_at is not None:
+                    self._last_reconnect_time = now - self._dropped_at
+            self._settled.clear()
+            if self.requested_protocol == "text" or self._time_base == "host":
+                self._settle("text")
+            else:
+                if self.requested_protocol == "framed":
+                    self._settle("framed")
+                else:
+                    self._mode = "detect"
+                self._ping(first=True)
+
+    def _ping(self, first: bool = False) -> None:
+        """Send a PING. The first one of a connection in ``auto`` has no 0x0A byte, so that
+        the original ESP32 program (which cuts what it receives at newlines) forwards it to
+        the UNO as one line that is not a command."""
+        with self._send_lock:
+            t = self._host_us()
+            if first and self._mode == "detect":
+                while b"\n" in proto.encode_ping(self._seq, t):
+                    if b"\n" in self._seq.to_bytes(4, "little"):
+                        self._seq = (self._seq + 1) & 0xFFFFFFFF
+                    else:
+                        t += 1
+            if self._send_frame(lambda s, _t: proto.encode_ping(s, t)):
+                with self._lock:
+                    self._counts["pings_sent"] += 1
+            self._next_ping = self.time() + self._ping_interval
+
+    def _settle(self, mode: str) -> None:
+        self._mode = mode
+        with self._lock:
+            if self._time_base is None:
+                self._time_base = "host" if mode == "text" else "robot"
+            held = self._provisional
+            self._provisional = Streams()
+            if mode == "text":
+                self._pending.lidar += held.lidar
+                self._pending.gyro += held.gyro
+            else:  # lines lidarmap's ESP32 sent before it switched: host-clock times, discarded
+                self._counts["discarded_text_lines"] += held.samples()
+        self._settled.set()
+
+    def _drop_connection(self) -> None:
+        """The robot is gone: count what was cut, record the stop its watchdog makes."""
+        now = self.time()
+        with self._send_lock:
+            sock, self._sock = self._sock, None
+            if sock is not None:
+                try:
+                    sock.close()
+                except OSError:
+                    pass
+            was_moving = self._active is not None
+            self._active = None
+            with self._lock:
+                self._counts["disconnects"] += 1
+                self._dropped_at = now
+                self._text.reset()
+                self._counts["truncated_bytes"] += self._frames.pending_bytes
+                for name in ("frames", "crc_errors", "oversized", "bad_version", "malformed", "unknown"):
+                    self._counts[name] += getattr(self._frames, name)
+                self._counts["frame_dropped_bytes"] += self._frames.dropped_bytes
+                self._counts["text_lines"] += self._text.lines
+                self._counts["bad_lines"] += self._text.bad_lines
+                self._counts["text_dropped_bytes"] += self._text.dropped_bytes
+                self._frames = proto.FrameDecoder()
+                self._text = TextLineParser()
+                self._counts["discarded_text_lines"] += self._provisional.samples()
+                self._provisional = Streams()  # the protocol of that connection was never known
+                if was_moving:  # the robot stops when the PC disconnects (PROTOCOL.md, watchdog)
+                    self._pending_commands.append((now, 0, 0.0, 0.0))
+                self._publish()
+                self._mode = None
+        self._settled.clear()
+
+    def _run(self) -> None:
+        delay = self._backoff[0]
+        while not self._closing.is_set():
+            if self._sock is None:
+                if not self._reconnect:
+                    break
+                if self._closing.wait(delay):
+                    break
+                try:
+                    self._connect()
+                    delay = self._backoff[0]
+                except OSError:
+                    with self._lock:
+                        self._counts["failed_attempts"] += 1
+                    delay = min(2.0 * delay, self._backoff[1])
+                continue
+            self._step()
+        with self._lock:
+            if self._sock is not None:
+                self._drop_connection()
+            self._box.ready.notify_all()
+
+    def _step(self) -> None:
+        """Wait for bytes (at most until the next periodic task), decode, do the tasks."""
+        now = self.time()
+        due = [now + PUBLISH_INTERVAL]
+        if self._active is not None:
+            due.append(self._next_heartbeat)
+        if self._mode == "framed":
+            due.append(self._next_ping)
+        if self._mode == "detect":
+            due.append(self._connected_at + self._detect_timeout)
+        wait = max(0.0, min(due) - now)
+        sock = self._sock
+        try:
+            ready, _, _ = select.select([sock], [], [], wait)
+            data = sock.recv(_RECV_SIZE) if ready else None
+        except (OSError, ValueError):
+            data = b""
+        if data == b"":
+            self._drop_connection()
+            return
+        if data:
+            self._receive(data, self.time())
+        self._periodic(self.time())
+
+    def _periodic(self, now: float) -> None:
+        if self._mode == "detect" and now - self._connected_at >= self._detect_timeout:
+            # No frame came back: the original program. It holds the PING as the start of a
+            # line; a newline ends it (an invalid line for the UNO), so the next command is whole.
+            self._write(b"\n")
+            self._settle("text")
+        with self._send_lock:
+            if self._active is not None and now >= self._next_heartbeat and self._sock is not None:
+                self._heartbeat()
+                self._next_heartbeat = now + _HEARTBEAT_INTERVAL
+            if self._mode == "framed" and now >= self._next_ping and self._sock is not None:
+                self._ping()
+        with self._lock:
+            self._publish()
+
+    def _heartbeat(self) -> None:
+        """Keep the active motion command alive: a HEARTBEAT frame, or in text mode the
+        command line again (the text protocol has no heartbeat; PROTOCOL.md)."""
+        if self._mode == "framed":
+            sent = self._send_frame(lambda s, t: proto.encode_heartbeat(s, t, key=self._key))
+        else:
+            sent = self._send_motion(self._active)
+        if sent:
+            with self._lock:
+                self._counts["heartbeats_sent"] += 1
+
+    # ---------------------------------------------------------------- decoding
+    def _receive(self, data: bytes, now: float) -> None:
+        with self._lock:
+            self._counts["bytes_received"] += len(data)
+            if self._mode == "detect":
+                start = data.find(proto.SYNC[:1])  # text is ASCII: a 0xEB byte starts the frames
+                if start < 0:
+                    self._text_samples(data, now, self._provisional)
+                    return
+                self._text_samples(data[:start], now, self._provisional)
+                self._settle("framed")
+                data = data[start:]
+            if self._mode == "text":
+                self._text_samples(data, now, self._pending)
+            elif self._mode == "framed":
+                for msg in self._frames.feed(data):
+                    self._message(msg, now)
+
+    def _text_samples(self, data: bytes, now: float, into: Streams) -> None:
+        angle_deg, distance_mm, yaw_deg = self._text.feed(data)
+        n = len(angle_deg)
+        if not n:
+            return
+        # On a robot time base (an earlier connection was framed) arrival times are moved to it.
+        shift = (self._offset or 0.0) if self._time_base == "robot" else 0.0
+        t = np.full(n, now + shift)
+        rng = distance_mm / 1000.0
+        into.lidar.append((t, x4_to_bearing(np.radians(angle_deg)), rng, np.zeros(n, dtype=np.uint8)))
+        into.gyro.append((t.copy(), np.full(n, np.nan), np.mod(np.radians(yaw_deg), 2.0 * np.pi)))
+        self._counts["lidar_samples"] += n
+        self._counts["gyro_readings"] += n
+
+    def _robot_seconds(self, time_us: int, now: float) -> float:
+        """A robot time stamp as seconds, shifted if the robot's clock restarted."""
+        if self._check_epoch:
+            self._check_epoch = False
+            if self._last_robot_us is not None and time_us + self._epoch_us < self._last_robot_us:
+                gap_us = int((now - (self._dropped_at if self._dropped_at is not None else now)) * 1e6)
+                self._epoch_us = self._last_robot_us + gap_us - time_us
+        us = time_us + self._epoch_us
+        if self._last_robot_us is None or us > self._last_robot_us:
+            self._last_robot_us = us
+        return us * 1e-6
+
+    def _message(self, msg: proto.Message, now: float) -> None:
+        t0 = self._robot_seconds(msg.time_us, now)
+        if isinstance(msg, proto.LidarSamples):
+            n = len(msg.angles)
+            if n:
+                t = t0 + np.arange(n) * (msg.sample_interval_us * 1e-6)
+                self._robot_seconds(msg.time_us + (n - 1) * msg.sample_interval_us, now)
+                self._pending.lidar.append((t, x4_to_bearing(msg.angles), msg.ranges.astype(np.float64),
+                                            msg.quality.astype(np.uint8)))
+                self._counts["lidar_samples"] += n
+        elif isinstance(msg, proto.Gyro):
+            self._pending.gyro.append((np.array([t0]), np.array([msg.rate]), np.array([msg.yaw])))
+            self._counts["gyro_readings"] += 1
+        elif isinstance(msg, proto.Encoders):
+            self._pending.encoders.append((np.array([t0]), np.array([msg.left_ticks]), np.array([msg.right_ticks])))
+            self._counts["encoder_readings"] += 1
+        elif isinstance(msg, proto.Pong):
+            host_us = int(now * 1e6)
+            round_trip = (host_us - msg.host_send_us) - (msg.time_us - msg.robot_receive_us)
+            self._pongs.append((round_trip * 1e-6, (msg.clock_offset_us(host_us) + self._epoch_us) * 1e-6))
+            self._offset = min(self._pongs)[1]
+            self._counts["pongs"] += 1
+        elif isinstance(msg, proto.Status):
+            self._status = msg
+        elif isinstance(msg, proto.CommandAck):
+            self._acks[msg.result] += 1
+            if msg.result == "replay":
+                self._replays += 1
+        else:
+            self._counts["unexpected_messages"] += 1
+
+    # ---------------------------------------------------------------- closing
+    def close(self) -> None:
+        """Stop a moving robot, end the background thread, close the socket and the log
+        (idempotent). Data not yet polled stays available to :meth:`poll`."""
+        if self._closing.is_set():
+            return
+        with self._send_lock:
+            if self._active is not None:
+                self._send_motion(("discrete", (0,)))
+                self._active = None
+                with self._lock:
+                    self._counts["commands_sent"] += 1
+                    self._pending_commands.append((self.time(), 0, 0.0, 0.0))
+        self._closing.set()
+        self._thread.join(timeout=5.0)
+        with self._lock:
+            if self._sock is not None:
+                self._drop_connection()
+            self._publish()
+            self._pending_commands.clear()  # framed commands never placed on the robot clock (no PONG came)
+            self._box.close()
+
+    def __enter__(self) -> "RobotLink":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"RobotLink({self.host}:{self.port}, protocol={self._mode}, connected={self.connected})"
