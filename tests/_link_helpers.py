@@ -54,6 +54,10 @@ class FakeRobot:
                 try:
                     self._script(sock)
                 finally:
+                    try:  # shutdown sends the FIN now and wakes the reader blocked in recv()
+                        sock.shutdown(socket.SHUT_RDWR)
+                    except OSError:
+                        pass
                     sock.close()
                 reader.join(1.0)
         except Exception as exc:  # reported by join()

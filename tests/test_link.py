@@ -6,7 +6,6 @@ import socket
 import struct
 import time
 import warnings
-import zlib
 
 import numpy as np
 import pytest

@@ -25,7 +25,7 @@ from . import protocol, x4
 __version__ = "0.1.0"
 
 # Submodules imported on first use, so that ``import lidarmap`` stays light.
-_LAZY_SUBMODULES = ("evaluation", "io", "sim")
+_LAZY_SUBMODULES = ("evaluation", "io", "link", "sim")
 
 
 def __getattr__(name: str):
@@ -51,6 +51,7 @@ __all__ = [
     "icp",
     "inverse",
     "io",
+    "link",
     "matrix_to_pose",
     "polar_to_cartesian",
     "pose_to_matrix",

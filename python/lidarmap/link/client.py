@@ -38,7 +38,7 @@ _HEARTBEAT_INTERVAL = 0.1   # s; PROTOCOL.md: at least every 200 ms while a moti
 _RECV_SIZE = 65536
 _SEQ_EPOCH = 1704067200     # 2024-01-01 UTC, s
 _SEQ_PER_SECOND = 16        # frames per second of wall clock that the starting sequence number allows
-_REPLAY_JUMP = 1 << 16      # sequence numbers skipped when the robot reports a replay
+_REPLAY_JUMP = 1 << 16      # sequence numbers first skipped when the robot reports a replay
 _OFFSET_SAMPLES = 8         # PONGs kept for the clock offset (the one with the shortest round trip wins)
 
 
@@ -180,14 +180,14 @@ class RobotLink:
             "encoder_readings", "text_lines", "bad_lines", "text_dropped_bytes", "frames", "crc_errors",
             "oversized", "bad_version", "malformed", "unknown", "frame_dropped_bytes", "truncated_bytes",
             "discarded_text_lines", "commands_sent", "heartbeats_sent", "pings_sent", "pongs",
-            "unexpected_messages")}
+            "unexpected_messages", "replay_jumps")}
         self._acks: Dict[str, int] = {r: 0 for r in proto.ACK_RESULTS}
         self._pongs: Deque[Tuple[float, float]] = deque(maxlen=_OFFSET_SAMPLES)  # (round trip s, offset s)
         self._status: Optional[proto.Status] = None
         self._offset: Optional[float] = None  # robot clock minus link clock, s (kept across reconnections)
         self._time_base: Optional[str] = None  # "host" or "robot": fixed by the first protocol settled
-        self._replays = 0                      # replay acks seen (read by the sender, which skips numbers)
-        self._replays_handled = 0
+        self._replayed: Optional[int] = None   # seq of a command the robot refused as a replay
+        self._replay_streak = 0                # replays since the last accepted command
         self._last_reconnect_time: Optional[float] = None
 
         # Socket state (self._send_lock guards writes, the sequence number and the motion state).
@@ -197,6 +197,7 @@ class RobotLink:
         self._settled = threading.Event()
         self._seq = _initial_seq()
         self._active: Optional[Tuple[str, tuple]] = None   # the motion command being kept alive
+        self._last_motion: Optional[Tuple[Tuple[str, tuple], int]] = None  # the last command and its seq
         self._next_heartbeat = 0.0
         self._next_ping = 0.0
         self._connected_at = 0.0
@@ -262,16 +263,19 @@ class RobotLink:
         commands, heartbeats, pings and the robot's acknowledgements by result."""
         with self._lock:
             c = dict(self._counts)
-            for name in ("frames", "crc_errors", "oversized", "bad_version", "malformed", "unknown"):
-                c[name] += getattr(self._frames, name)
-            c["frame_dropped_bytes"] += self._frames.dropped_bytes
-            c["text_lines"] += self._text.lines
-            c["bad_lines"] += self._text.bad_lines
-            c["text_dropped_bytes"] += self._text.dropped_bytes
+            for name, value in self._decoder_counts().items():
+                c[name] += value
             c["dropped_bytes"] = c["frame_dropped_bytes"] + c["text_dropped_bytes"] + c["truncated_bytes"]
             c["reconnects"] = max(0, c["connections"] - 1)
             c["acks"] = dict(self._acks)
             return c
+
+    def _decoder_counts(self) -> Dict[str, int]:
+        """The current connection's decoder counters, by their names in stats()."""
+        f, t = self._frames, self._text
+        return {"frames": f.frames, "crc_errors": f.crc_errors, "oversized": f.oversized, "bad_version": f.bad_version,
+                "malformed": f.malformed, "unknown": f.unknown, "frame_dropped_bytes": f.dropped_bytes,
+                "text_lines": t.lines, "bad_lines": t.bad_lines, "text_dropped_bytes": t.dropped_bytes}
 
     def wait_settled(self, timeout: float) -> bool:
         """Wait until the protocol of the current connection is known; True if it is."""
@@ -317,6 +321,7 @@ class RobotLink:
             moving = not (kind[0] == "discrete" and kind[1][0] == 0) and not (kind[0] == "velocity" and kind[1] == (0.0, 0.0))
             if not self._send_motion(kind):
                 return False
+            self._last_motion = (kind, (self._seq - 1) & 0xFFFFFFFF)
             self._active = kind if moving else None
             self._next_heartbeat = self.time() + _HEARTBEAT_INTERVAL
             with self._lock:
@@ -336,9 +341,6 @@ class RobotLink:
 
     def _send_frame(self, build) -> bool:
         with self._send_lock:
-            if self._replays != self._replays_handled:  # the robot remembers a later number from an earlier session
-                self._replays_handled = self._replays
-                self._seq = (self._seq + _REPLAY_JUMP) & 0xFFFFFFFF
             frame = build(self._seq, self._host_us())
             if not self._write(frame):
                 return False
@@ -450,10 +452,9 @@ class RobotLink:
         """The robot is gone: count what was cut, record the stop its watchdog makes."""
         now = self.time()
         with self._send_lock:
-            sock, self._sock = self._sock, None
-            if sock is not None:
+            if self._sock is not None:
                 try:
-                    sock.close()
+                    self._sock.close()
                 except OSError:
                     pass
             was_moving = self._active is not None
@@ -463,12 +464,8 @@ class RobotLink:
                 self._dropped_at = now
                 self._text.reset()
                 self._counts["truncated_bytes"] += self._frames.pending_bytes
-                for name in ("frames", "crc_errors", "oversized", "bad_version", "malformed", "unknown"):
-                    self._counts[name] += getattr(self._frames, name)
-                self._counts["frame_dropped_bytes"] += self._frames.dropped_bytes
-                self._counts["text_lines"] += self._text.lines
-                self._counts["bad_lines"] += self._text.bad_lines
-                self._counts["text_dropped_bytes"] += self._text.dropped_bytes
+                for name, value in self._decoder_counts().items():
+                    self._counts[name] += value
                 self._frames = proto.FrameDecoder()
                 self._text = TextLineParser()
                 self._counts["discarded_text_lines"] += self._provisional.samples()
@@ -477,6 +474,7 @@ class RobotLink:
                     self._pending_commands.append((now, 0, 0.0, 0.0))
                 self._publish()
                 self._mode = None
+                self._sock = None  # last: once disconnected shows, the counts above are in
         self._settled.clear()
 
     def _run(self) -> None:
@@ -532,6 +530,8 @@ class RobotLink:
             self._write(b"\n")
             self._settle("text")
         with self._send_lock:
+            if self._replayed is not None:
+                self._after_replay()
             if self._active is not None and now >= self._next_heartbeat and self._sock is not None:
                 self._heartbeat()
                 self._next_heartbeat = now + _HEARTBEAT_INTERVAL
@@ -539,6 +539,21 @@ class RobotLink:
                 self._ping()
         with self._lock:
             self._publish()
+
+    def _after_replay(self) -> None:
+        """The robot refused a frame as a replay: it remembers a higher sequence number from
+        an earlier session (it keeps it until it reboots). Jump past it and, if the refused
+        frame was the last command, send that command again (caller holds the send lock)."""
+        refused, self._replayed = self._replayed, None
+        # 2^16 numbers, doubling while the refusals go on: any gap is passed in at most 16 jumps
+        self._seq = (self._seq + (_REPLAY_JUMP << min(self._replay_streak, 15))) & 0xFFFFFFFF
+        self._replay_streak += 1
+        with self._lock:
+            self._counts["replay_jumps"] += 1
+        if self._last_motion is not None and self._last_motion[1] == refused and self._mode == "framed":
+            kind = self._last_motion[0]
+            if self._send_motion(kind):
+                self._last_motion = (kind, (self._seq - 1) & 0xFFFFFFFF)
 
     def _heartbeat(self) -> None:
         """Keep the active motion command alive: a HEARTBEAT frame, or in text mode the
@@ -622,7 +637,9 @@ class RobotLink:
         elif isinstance(msg, proto.CommandAck):
             self._acks[msg.result] += 1
             if msg.result == "replay":
-                self._replays += 1
+                self._replayed = msg.acked_seq
+            elif msg.result == "accepted":
+                self._replay_streak = 0
         else:
             self._counts["unexpected_messages"] += 1
 

@@ -281,6 +281,10 @@ class SimRobotServer:
         """The client is gone: the ESP32 stops the motors at once (PROTOCOL.md)."""
         client, self._client = self._client, None
         try:
+            client.sock.shutdown(socket.SHUT_RDWR)  # the FIN goes now, even if another thread is in select()
+        except OSError:
+            pass
+        try:
             client.sock.close()
         except OSError:
             pass
