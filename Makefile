@@ -101,6 +101,7 @@ bench: setup
 	$(VPY) bench/bench_icp.py
 	$(VPY) bench/bench_grid.py
 	$(VPY) bench/bench_sim.py
+	$(VPY) bench/bench_link.py
 
 clean:
 	rm -rf build out

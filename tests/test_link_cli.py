@@ -79,8 +79,10 @@ def test_teleop_keys_move_the_virtual_robot_as_commanded():
 
         with RobotLink("127.0.0.1", server.port) as link:
             sent = teleop(link, keys())
-            n_commands = lambda: server.call(lambda s: len(Recording.concatenate(server.history).commands))  # noqa: E731
-            assert wait_until(lambda: n_commands() >= 4, 1.0)
+            def commands_applied():
+                return server.call(lambda s: len(Recording.concatenate(server.history).commands))
+
+            assert wait_until(lambda: commands_applied() >= 4, 1.0)
         codes = list(Recording.concatenate(server.history).commands.code)
     assert sent == 3 and codes == [1, 3, 0, 0]  # the three keys, then the stop on the way out
     forward = poses["left"] - poses["up"]
@@ -102,6 +104,13 @@ def test_teleop_sends_a_stop_when_interrupted():
                 teleop(link, keys())
             assert wait_until(lambda: not server.moving, 0.5)
             assert server.stats()["watchdog_trips"] == 0  # stopped by the command, not the watchdog
+
+
+def test_teleop_command_needs_a_terminal(capsys, monkeypatch):
+    monkeypatch.setattr(sys.stdin, "isatty", lambda: False, raising=False)
+    args = parse(["teleop", "--connect", "127.0.0.1:9"])
+    assert args.func(args) == 2
+    assert "needs a terminal" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ sim-robot as a process
@@ -274,6 +283,7 @@ def test_map_keeps_growing_across_a_reconnection():
         assert drive(link, mapper, 1.0) >= 5
         known_before = _known_cells(mapper)
         first.stop()  # the robot stops (the link has gone)
+        assert wait_until(lambda: not link.connected, 1.0)
         second = SimRobotServer(sim, port=port, protocol="framed").start()
         assert wait_until(lambda: link.connected, 3.0)
         assert drive(link, mapper, 1.0) >= 5

@@ -233,6 +233,7 @@ def test_rebooted_robot_clock_is_shifted_so_times_keep_increasing():
         time.sleep(1.0)  # the first robot's clock reaches 1 s
         before = collect(link, 0.3)
         first.stop()
+        assert wait_until(lambda: not link.connected, 1.0)
         # a new simulator: the robot's clock starts again at 0
         second = SimRobotServer(load_scenario("thesis-a").simulator(seed=0), port=port, protocol="framed").start()
         assert wait_until(lambda: link.connected, 3.0)
@@ -251,6 +252,7 @@ def test_text_link_reconnects_and_stays_text():
     with RobotLink("127.0.0.1", port, detect_timeout=0.2) as link:
         before = collect(link, 1.0, until=lambda r: len(r.lidar) > 500)
         first.stop()
+        assert wait_until(lambda: not link.connected, 1.0)
         second = SimRobotServer(sim, port=port, protocol="text").start()
         assert wait_until(lambda: link.connected, 3.0)
         assert link.protocol == "text"  # no PING this time: the time base is the host's

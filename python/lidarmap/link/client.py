@@ -292,7 +292,7 @@ class RobotLink:
         if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
             raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
         code = int(code)
-        v, omega = (0.0, 0.0) if code == 0 else self._robot.command_velocity(code)
+        v, omega = self._robot.command_velocity(code)
         return self._send_command(("discrete", (code,)), code, v, omega)
 
     def drive(self, v: float, omega: float) -> bool:
@@ -318,7 +318,7 @@ class RobotLink:
         # Before the protocol is known, wait for it: a keyed robot needs the tagged frame.
         self._settled.wait(self._detect_timeout + 1.0)
         with self._send_lock:
-            moving = not (kind[0] == "discrete" and kind[1][0] == 0) and not (kind[0] == "velocity" and kind[1] == (0.0, 0.0))
+            moving = kind[1] not in ((0,), (0.0, 0.0))  # a discrete 0 or v = omega = 0 is a stop
             if not self._send_motion(kind):
                 return False
             self._last_motion = (kind, (self._seq - 1) & 0xFFFFFFFF)
@@ -355,8 +355,12 @@ class RobotLink:
             try:
                 sock.sendall(data)
                 return True
-            except OSError:
-                return False  # the reader thread sees the connection go and reconnects
+            except OSError:  # gone, or not reading for 2 s: a frame may be cut, so end the connection
+                try:
+                    sock.shutdown(socket.SHUT_RDWR)  # the reader thread sees it and reconnects
+                except OSError:
+                    pass
+                return False
 
     def _host_us(self) -> int:
         return int(self.time() * 1e6)
@@ -494,9 +498,9 @@ class RobotLink:
                     delay = min(2.0 * delay, self._backoff[1])
                 continue
             self._step()
+        if self._sock is not None:
+            self._drop_connection()
         with self._lock:
-            if self._sock is not None:
-                self._drop_connection()
             self._box.ready.notify_all()
 
     def _step(self) -> None:
@@ -658,9 +662,9 @@ class RobotLink:
                     self._pending_commands.append((self.time(), 0, 0.0, 0.0))
         self._closing.set()
         self._thread.join(timeout=5.0)
+        if self._sock is not None:
+            self._drop_connection()
         with self._lock:
-            if self._sock is not None:
-                self._drop_connection()
             self._publish()
             self._pending_commands.clear()  # framed commands never placed on the robot clock (no PONG came)
             self._box.close()

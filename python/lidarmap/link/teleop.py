@@ -24,7 +24,8 @@ def key_to_command(key: Optional[str]) -> Optional[int]:
     return KEY_COMMANDS.get(key) if key is not None else None
 
 
-def teleop(link, keys: Iterable[Optional[str]], *, on_step: Optional[Callable[[Optional[str], Optional[int]], None]] = None) -> int:
+def teleop(link, keys: Iterable[Optional[str]], *,
+           on_step: Optional[Callable[[Optional[str], Optional[int]], None]] = None) -> int:
     """Drive ``link`` (a :class:`~lidarmap.link.RobotLink`) from a source of key names.
 
     ``keys`` yields a key name per key press, or None when no key came within its poll
