@@ -228,6 +228,24 @@ def test_commands_in_text_mode_are_repeated_as_heartbeats():
     assert moving and 8 <= n <= 13  # the line once, then again every 100 ms
 
 
+def test_server_runs_at_its_rate_and_serves_one_client_at_a_time():
+    with SimRobotServer(load_scenario("thesis-b").simulator(0), protocol="text", rate=2.0) as server:
+        t0 = time.monotonic()
+        start = server.call(lambda s: s.time)
+        with RobotLink("127.0.0.1", server.port, protocol="text") as link:
+            assert len(collect(link, 1.0, until=lambda r: len(r.lidar) > 100).lidar) > 100
+            second = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)  # waits in the backlog
+            second.settimeout(0.3)
+            with pytest.raises(socket.timeout):
+                second.recv(100)
+        second.settimeout(2.0)
+        assert second.recv(100)[:1].isdigit()  # served once the first client has gone
+        second.close()
+        elapsed, simulated = time.monotonic() - t0, server.call(lambda s: s.time) - start
+    assert simulated == pytest.approx(2.0 * elapsed, rel=0.05, abs=0.03)
+    assert server.stats()["clients"] == 2
+
+
 # ------------------------------------------------------------------ hostile byte streams
 def _batch(seq, t_us, n, first_range=0.5):
     a = np.linspace(0, 1, n, endpoint=False)
