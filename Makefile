@@ -45,7 +45,7 @@ $(VENV)/.tools: pyproject.toml
 
 # The editable install rebuilds the extension incrementally in build/ when sources change.
 setup: deps $(VENV)/.tools
-	$(VPY) -m pip install -q --no-build-isolation -e ".[test,bench]"
+	$(VPY) -m pip install -q --no-build-isolation -e ".[test,bench,serial]"
 
 # ---------------------------------------------------------------- the two commands
 demo: setup
@@ -101,6 +101,7 @@ bench: setup
 	$(VPY) bench/bench_icp.py
 	$(VPY) bench/bench_grid.py
 	$(VPY) bench/bench_sim.py
+	$(VPY) bench/bench_link.py
 
 clean:
 	rm -rf build out
