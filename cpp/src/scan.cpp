@@ -34,7 +34,7 @@ std::vector<std::size_t> revolution_starts(const VectorRef& angles, double min_d
     if (!std::isfinite(angles[i])) continue;
     double a = std::fmod(angles[i], kTwoPi);
     if (a < 0) a += kTwoPi;
-    if (have_prev && prev - a > min_drop) starts.push_back(static_cast<std::size_t>(i));
+    if (have_prev && std::abs(prev - a) > min_drop) starts.push_back(static_cast<std::size_t>(i));
     prev = a;
     have_prev = true;
   }

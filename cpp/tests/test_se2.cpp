@@ -69,4 +69,8 @@ TEST(Scan, RevolutionStarts) {
   a << 6.0, 6.2, 0.1, 3.0, 6.1, 0.05, 1.0, 2.0;
   const auto s = revolution_starts(a);
   EXPECT_EQ(s, (std::vector<std::size_t>{2, 5}));
+  // A clockwise sensor: bearings decrease and wrap upwards.
+  Eigen::VectorXd b(7);
+  b << 0.3, 0.1, 6.2, 4.0, 2.0, 0.05, 6.1;
+  EXPECT_EQ(revolution_starts(b), (std::vector<std::size_t>{2, 6}));
 }

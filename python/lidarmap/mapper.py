@@ -9,7 +9,8 @@ revolution assembly.
 
 Per revolution:
 
-1. **Assembly**: samples are split where the bearing wraps; each sample keeps its time;
+1. **Assembly**: samples are split where the bearing wraps (either way: the X4 turns
+   clockwise, the virtual robot's sensor by default counter-clockwise); each sample keeps its time;
    readings outside [min_range, max_range] are dropped; polar to Cartesian (eq. 26).
 2. **Prediction**: the EKF predicts at every odometry input with the real dt on the
    sensor clock -- encoder intervals (eqs. 10-12, 4-5) when there are encoders, else the
@@ -326,7 +327,7 @@ class Mapper:
             return 0
         angles = np.mod(lidar.angle, 2.0 * np.pi)
         starts = list(_core.revolution_starts(np.ascontiguousarray(angles), math.pi).astype(np.intp))
-        if self._last_angle is not None and self._last_angle - angles[0] > math.pi:
+        if self._last_angle is not None and abs(self._last_angle - angles[0]) > math.pi:
             starts.insert(0, 0)
         self._last_angle = float(angles[-1])
         done = 0

@@ -14,9 +14,10 @@ namespace lidarmap {
 Points2 polar_to_cartesian(const VectorRef& ranges, const VectorRef& angles, double min_range,
                            double max_range, std::vector<std::size_t>* kept = nullptr);
 
-/// Indices at which a new revolution starts in a stream of bearings (rad, increasing
-/// within a revolution): where the bearing, taken modulo 2*pi, drops by more than
-/// `min_drop` rad from one sample to the next. Index 0 is not reported.
+/// Indices at which a new revolution starts in a stream of bearings (rad, monotonic within
+/// a revolution, increasing or decreasing: the X4 turns clockwise): where the bearing,
+/// taken modulo 2*pi, jumps by more than `min_drop` rad from one sample to the next.
+/// Index 0 is not reported.
 std::vector<std::size_t> revolution_starts(const VectorRef& angles, double min_drop = M_PI);
 
 }  // namespace lidarmap
