@@ -105,6 +105,7 @@ class Mapper:
         self._predicted: List[List[float]] = []
         self._corrected: List[List[float]] = []
         self._covariances: List[np.ndarray] = []
+        self._nis: List[tuple] = []  # (t, NIS, dof) of every filter update
         # Sample stream.
         self._pending: List[LidarSamples] = []
         self._last_angle: Optional[float] = None
@@ -142,6 +143,12 @@ class Mapper:
     def covariances(self) -> np.ndarray:
         """The EKF's covariance after each revolution, (N, 3, 3)."""
         return np.array(self._covariances, dtype=np.float64).reshape(-1, 3, 3)
+
+    @property
+    def nis(self) -> np.ndarray:
+        """NIS of every filter update, (K, 3) rows [t s, NIS, dof]: dof 3 for a pose
+        observation, 1 for a gyro heading (for consistency checks: NIS ~ chi^2(dof))."""
+        return np.array(self._nis, dtype=np.float64).reshape(-1, 3)
 
     @property
     def pose(self) -> np.ndarray:
@@ -464,9 +471,9 @@ class Mapper:
             z = np.array([0.0, 0.0, z[2] if heading is None else heading])
         elif e.heading_from == "gyro" and heading is not None:
             z = np.array([z[0], z[1], heading])
-        self.ekf.update(z, R)
+        self._nis.append((t, self.ekf.update(z, R), 3))
         if e.gyro_variance is not None and e.heading_from == "icp+gyro" and heading is not None:
-            self.ekf.update_heading(heading, e.gyro_variance)
+            self._nis.append((t, self.ekf.update_heading(heading, e.gyro_variance), 1))
             self.stats.gyro_updates += 1
 
     def _scan_to_scan(self, pts: np.ndarray, t: float) -> bool:
