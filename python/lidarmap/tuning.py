@@ -1,0 +1,552 @@
+"""Automatic tuning of the EKF's noise (Q and R) on runs with ground truth.
+
+The thesis tuned Q and R by hand and found that the tuning decides the map (SPEC.md
+section 4). :func:`tune` searches them instead: it runs the :class:`~lidarmap.Mapper` on
+recordings whose true trajectory is known (the virtual robot's ``truth`` stream) and
+minimises the ATE (RMSE of the SE(2)-aligned corrected positions, m), optionally times a
+consistency factor that pulls the filter's NEES and NIS towards their degrees of freedom.
+
+The search is over the base-10 logarithms of the chosen variances, within bounds, with
+SciPy's bounded Nelder-Mead started from the base configuration; its time is bounded by a
+budget in seconds and a maximum number of mapper runs, and the best configuration seen is
+returned whenever the search stops.
+
+Parameters (``PARAMETERS``; SI units)
+
+============================  =====================================================
+``q_xy``, ``q_theta``          process noise per second of motion, ``ekf.Q`` (m^2/s, rad^2/s);
+                               ``q_xy`` sets the x and y entries together
+``q_x``, ``q_y``               the x or y entry alone
+``r_xy``, ``r_theta``          fixed pose-observation noise, ``ekf.R`` (m^2, rad^2); tuning
+                               either turns ``ekf.r_from_icp`` off
+``r_x``, ``r_y``               the x or y entry alone
+``gyro_variance``              the gyro heading observation (rad^2)
+``icp_covariance_scale``       factor on the ICP covariance when R comes from ICP
+============================  =====================================================
+
+Example
+-------
+>>> from lidarmap.tuning import runs_from_scenario, tune
+>>> runs = runs_from_scenario("thesis-a", seeds=[1])
+>>> result = tune(runs, budget=20, max_evals=40, progress=False)
+>>> result.best.ate <= result.start.ate
+True
+>>> result.config.to_yaml("tuned.yaml")   # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .config import MapperConfig
+from .evaluation import ate, lookup_poses
+from .mapper import Mapper
+from .recording import Recording
+from .se2 import wrap_angle
+
+__all__ = [
+    "DEFAULT_PARAMETERS",
+    "Evaluation",
+    "PARAMETERS",
+    "Parameter",
+    "TuningResult",
+    "TuningRun",
+    "apply_values",
+    "ate_against_truth",
+    "consistency",
+    "evaluate_config",
+    "nees",
+    "parameter_values",
+    "run_mapper",
+    "runs_from_log",
+    "runs_from_scenario",
+    "split_run",
+    "tune",
+]
+
+
+# ------------------------------------------------------------------ the parameters
+
+@dataclass(frozen=True)
+class Parameter:
+    """One tunable variance: its unit, default search bounds and how it reads and writes a config."""
+
+    name: str
+    unit: str
+    bounds: Tuple[float, float]
+    get: Callable[[MapperConfig], float] = field(repr=False)
+    set: Callable[[MapperConfig, float], None] = field(repr=False)
+
+
+def _diag(section: str, index: Sequence[int], fixed_r: bool = False):
+    def get(c: MapperConfig) -> float:
+        return float(getattr(c.ekf, section)[index[0]])
+
+    def put(c: MapperConfig, v: float) -> None:
+        values = [float(x) for x in getattr(c.ekf, section)]
+        for i in index:
+            values[i] = float(v)
+        setattr(c.ekf, section, values)
+        if fixed_r:
+            c.ekf.r_from_icp = False
+
+    return get, put
+
+
+def _scalar(name: str):
+    def get(c: MapperConfig) -> float:
+        value = getattr(c.ekf, name)
+        if value is None:
+            raise ValueError(f"ekf.{name} is null in the base configuration: set it before tuning it")
+        return float(value)
+
+    def put(c: MapperConfig, v: float) -> None:
+        setattr(c.ekf, name, float(v))
+
+    return get, put
+
+
+def _parameter(name: str, unit: str, bounds: Tuple[float, float], accessors) -> Parameter:
+    return Parameter(name, unit, bounds, *accessors)
+
+
+PARAMETERS: Dict[str, Parameter] = {p.name: p for p in (
+    _parameter("q_xy", "m^2/s", (1e-9, 1e-1), _diag("Q", (0, 1))),
+    _parameter("q_x", "m^2/s", (1e-9, 1e-1), _diag("Q", (0,))),
+    _parameter("q_y", "m^2/s", (1e-9, 1e-1), _diag("Q", (1,))),
+    _parameter("q_theta", "rad^2/s", (1e-9, 1e0), _diag("Q", (2,))),
+    _parameter("r_xy", "m^2", (1e-8, 1e-1), _diag("R", (0, 1), fixed_r=True)),
+    _parameter("r_x", "m^2", (1e-8, 1e-1), _diag("R", (0,), fixed_r=True)),
+    _parameter("r_y", "m^2", (1e-8, 1e-1), _diag("R", (1,), fixed_r=True)),
+    _parameter("r_theta", "rad^2", (1e-8, 1e0), _diag("R", (2,), fixed_r=True)),
+    _parameter("gyro_variance", "rad^2", (1e-8, 1e0), _scalar("gyro_variance")),
+    _parameter("icp_covariance_scale", "1", (1e-2, 1e4), _scalar("icp_covariance_scale")),
+)}
+
+#: What :func:`tune` searches unless told otherwise (``gyro_variance`` only when the base
+#: configuration has a separate gyro update).
+DEFAULT_PARAMETERS = ("q_xy", "q_theta", "r_xy", "r_theta", "gyro_variance")
+
+
+def _check_names(names: Sequence[str]) -> List[str]:
+    names = list(names)
+    if not names:
+        raise ValueError("parameters must name at least one of " + ", ".join(PARAMETERS))
+    unknown = [n for n in names if n not in PARAMETERS]
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(PARAMETERS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"parameters are listed twice: {names}")
+    return names
+
+
+def parameter_values(config: MapperConfig, names: Sequence[str]) -> Dict[str, float]:
+    """{name: value} of the named parameters (see ``PARAMETERS``) in ``config``."""
+    return {n: PARAMETERS[n].get(config) for n in _check_names(names)}
+
+
+def apply_values(config: MapperConfig, values: Mapping[str, float]) -> MapperConfig:
+    """A copy of ``config`` with the named parameters set (SI units, each > 0)."""
+    _check_names(list(values))
+    out = copy.deepcopy(config)
+    for name, v in values.items():
+        v = float(v)
+        if not (v > 0.0) or not math.isfinite(v):
+            raise ValueError(f"{name} must be a positive, finite variance ({PARAMETERS[name].unit}), got {v}")
+        PARAMETERS[name].set(out, v)
+    out.validate()
+    return out
+
+
+# ------------------------------------------------------------------ runs with ground truth
+
+@dataclass
+class TuningRun:
+    """A recording with its true trajectory: ``groundtruth`` (N, 4) [t s, x m, y m, theta rad]
+    and the mapper's ``start`` pose (the true pose at the first time)."""
+
+    recording: Recording
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.recording, Recording):
+            raise TypeError(f"recording must be a lidarmap.Recording, got {type(self.recording).__name__}")
+        if len(self.recording.truth) < 2:
+            raise ValueError(f"{self.name or 'recording'}: needs a ground-truth ('truth') stream of at least 2 poses")
+        if len(self.recording.lidar) == 0:
+            raise ValueError(f"{self.name or 'recording'}: has no LiDAR samples")
+        tr = self.recording.truth
+        self.groundtruth = np.column_stack([tr.t, tr.x, tr.y, tr.theta])
+        self.start = self.groundtruth[0, 1:4].copy()
+
+
+def split_run(run: TuningRun, length: float) -> List[TuningRun]:
+    """Cut a run into consecutive windows of ``length`` s (the last one at least half as
+    long), each a run of its own that starts from the true pose at its first time.
+
+    The gyro yaw of each window is re-based to 0 at its start (the mapper takes the gyro's
+    yaw as the turn since its start), and the command in force at a window's start is
+    repeated there (commands drive the prediction when there are no encoders)."""
+    d = _duration(length)
+    rec = run.recording
+    t_first, t_last = float(rec.truth.t[0]), float(rec.truth.t[-1])
+    starts = list(np.arange(t_first, t_last, d))
+    if len(starts) > 1 and t_last - starts[-1] < 0.5 * d:
+        starts.pop()
+    out = []
+    for k, t0 in enumerate(starts):
+        t1 = t_last + 1.0 if k == len(starts) - 1 else t0 + d
+        out.append(TuningRun(_window(rec, float(t0), float(t1)), f"{run.name} [{t0:.0f}, {min(t1, t_last):.0f}) s"))
+    return out
+
+
+def _window(rec: Recording, t0: float, t1: float) -> Recording:
+    from .recording import Commands, GyroReadings
+
+    w = rec.between(t0, t1)
+    g = rec.gyro
+    if len(w.gyro):
+        before = g.yaw[g.t < t0]
+        yaw0 = float(before[-1]) if before.size else 0.0
+        w.gyro = GyroReadings(t=w.gyro.t, rate=w.gyro.rate, yaw=np.mod(w.gyro.yaw - yaw0, 2.0 * np.pi))
+    c = rec.commands
+    earlier = np.nonzero(c.t < t0)[0]
+    if earlier.size and (len(w.commands) == 0 or w.commands.t[0] > t0):
+        i = int(earlier[-1])
+        first = Commands(t=[t0], code=c.code[i:i + 1], v=c.v[i:i + 1], omega=c.omega[i:i + 1])
+        w.commands = Commands.concatenate([first, w.commands])
+    return w
+
+
+def _duration(value: Optional[float]) -> Optional[float]:
+    if value is None:
+        return None
+    d = float(value)
+    if not (d > 0.0) or not math.isfinite(d):
+        raise ValueError(f"duration must be a positive number of seconds, got {value}")
+    return d
+
+
+def _cut(rec: Recording, duration: Optional[float]) -> Recording:
+    d = _duration(duration)
+    if d is None:
+        return rec
+    t0 = float(rec.truth.t[0]) if len(rec.truth) else 0.0
+    return rec.between(t0, t0 + d)
+
+
+def runs_from_scenario(name: str, seeds: Sequence[int] = (0,), duration: Optional[float] = None) -> List[TuningRun]:
+    """Simulate a scenario (a shipped name or a YAML path) once per seed; ``duration``: keep
+    only the first that many seconds of each run."""
+    from .sim import load_scenario
+
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds must list at least one seed")
+    sc = load_scenario(name)
+    return [TuningRun(_cut(sc.run(seed=int(s)), duration), f"{sc.name} seed {int(s)}") for s in seeds]
+
+
+def runs_from_log(path: Union[str, Path], duration: Optional[float] = None) -> List[TuningRun]:
+    """A lidarmap log with a ground-truth stream (e.g. written from the virtual robot)."""
+    from .log import read_log
+
+    return [TuningRun(_cut(read_log(path), duration), Path(path).name)]
+
+
+# ------------------------------------------------------------------ one evaluation
+
+def run_mapper(config: MapperConfig, run: TuningRun) -> Mapper:
+    """Map a whole run with ``config`` from its true start pose."""
+    m = Mapper(config, start=run.start)
+    m.feed(run.recording)
+    m.finish()
+    return m
+
+
+def ate_against_truth(trajectory, groundtruth, *, align: bool = True) -> float:
+    """ATE RMSE (m) of a trajectory (N, 4) against a densely sampled ground truth (M, 4): the
+    truth is interpolated at every pose's time (poses it does not cover within 0.05 s are
+    left out); with ``align`` after the best SE(2) alignment. NaN with fewer than 2 poses."""
+    traj = np.asarray(trajectory, dtype=np.float64).reshape(-1, 4)
+    if len(traj) < 2:
+        return float("nan")
+    truth, ok = lookup_poses(groundtruth, traj[:, 0], max_dt=0.05, interpolate=True)
+    if ok.sum() < 2:
+        return float("nan")
+    ref = np.column_stack([traj[ok, 0], truth[ok]])
+    return ate(traj[ok], ref, align=align, max_dt=0.0).translation.rmse
+
+
+def nees(mapper: Mapper, groundtruth) -> np.ndarray:
+    """NEES of the corrected poses against the truth, (K, 2) rows [t s, NEES]:
+    e^T P^-1 e with e = x_true - x_est (heading wrapped), P the filter's covariance.
+    Poses whose time the truth does not cover (within 0.05 s) are left out."""
+    est, P = mapper.corrected, mapper.covariances
+    if len(est) == 0:
+        return np.zeros((0, 2))
+    truth, ok = lookup_poses(groundtruth, est[:, 0], max_dt=0.05, interpolate=True)
+    e = truth[ok] - est[ok, 1:4]
+    e[:, 2] = wrap_angle(e[:, 2])
+    val = np.einsum("ki,ki->k", e, np.linalg.solve(P[ok], e[:, :, None])[:, :, 0])
+    return np.column_stack([est[ok, 0], val])
+
+
+def consistency(mapper: Mapper, groundtruth) -> Tuple[float, float]:
+    """(NEES ratio, NIS ratio): mean NEES / 3 and sum of NIS / sum of their degrees of
+    freedom; both are 1 for a consistent filter (NaN when there is nothing to average)."""
+    ne = nees(mapper, groundtruth)
+    ni = mapper.nis
+    r_nees = float(ne[:, 1].mean() / 3.0) if len(ne) else float("nan")
+    r_nis = float(ni[:, 1].sum() / ni[:, 2].sum()) if len(ni) else float("nan")
+    return r_nees, r_nis
+
+
+@dataclass
+class Evaluation:
+    """The result of mapping every run with one configuration.
+
+    ``ate`` : mean over the runs of the ATE RMSE of the corrected trajectory, m
+    (:func:`ate_against_truth`; inf when a run gives no trajectory).
+    ``ates`` : per run, m. ``nees_ratio``, ``nis_ratio`` : means over runs (1 = consistent).
+    ``objective`` : what the search minimises. ``values`` : the parameters, SI.
+    ``seconds`` : wall time of the mapper runs. ``config`` : the configuration evaluated.
+    """
+
+    values: Dict[str, float]
+    ate: float
+    ates: List[float]
+    nees_ratio: float
+    nis_ratio: float
+    objective: float
+    seconds: float
+    config: MapperConfig = field(repr=False)
+
+
+def _objective(ate_m: float, nees_ratio: float, nis_ratio: float, weight: float) -> float:
+    """ATE x (1 + w (ln(NEES/3)^2 + ln(NIS/dof)^2)): w = 0 is the ATE alone."""
+    if weight == 0.0:
+        return ate_m
+    term = sum(math.log(r) ** 2 for r in (nees_ratio, nis_ratio) if r > 0 and math.isfinite(r))
+    return ate_m * (1.0 + weight * term)
+
+
+def evaluate_config(config: MapperConfig, runs: Sequence[TuningRun], *, consistency_weight: float = 0.0,
+                    names: Sequence[str] = ()) -> Evaluation:
+    """Map every run with ``config``; the ATE (SE(2)-aligned, m), consistency and objective."""
+    runs = _check_runs(runs)
+    t0 = time.perf_counter()
+    ates, r_nees, r_nis = [], [], []
+    for run in runs:
+        m = run_mapper(config, run)
+        ates.append(ate_against_truth(m.corrected, run.groundtruth))
+        cn, ci = consistency(m, run.groundtruth)
+        r_nees.append(cn)
+        r_nis.append(ci)
+    mean_ate = float(np.mean(ates))
+    if not math.isfinite(mean_ate):  # NaN: a run without a trajectory
+        mean_ate = float("inf")
+    cn, ci = _nanmean(r_nees), _nanmean(r_nis)
+    return Evaluation(parameter_values(config, names) if names else {}, mean_ate, [float(a) for a in ates], cn, ci,
+                      _objective(mean_ate, cn, ci, consistency_weight), time.perf_counter() - t0, config)
+
+
+def _nanmean(values: Sequence[float]) -> float:
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else float("nan")
+
+
+def _check_runs(runs) -> List[TuningRun]:
+    runs = [runs] if isinstance(runs, TuningRun) else list(runs)
+    if not runs:
+        raise ValueError("runs must hold at least one TuningRun")
+    for r in runs:
+        if not isinstance(r, TuningRun):
+            raise TypeError(f"runs must be TuningRun objects (see runs_from_scenario), got {type(r).__name__}")
+    return runs
+
+
+# ------------------------------------------------------------------ the search
+
+@dataclass
+class TuningResult:
+    """What :func:`tune` found.
+
+    ``config`` : the base configuration with the best values (YAML with ``config.to_yaml``);
+    the base itself if nothing beat it.
+    ``best``, ``start`` : the :class:`Evaluation` of the best values and of the base
+    configuration as given. ``history`` : every evaluation in order, the base's first.
+    ``stopped`` : why the search ended
+    ("converged", "budget" or "max_evals"). ``seconds`` : wall time.
+    """
+
+    config: MapperConfig
+    best: Evaluation
+    start: Evaluation
+    history: List[Evaluation]
+    stopped: str
+    seconds: float
+
+    def summary(self) -> str:
+        lines = [f"{len(self.history)} evaluations in {self.seconds:.1f} s ({self.stopped}); "
+                 f"ATE {self.start.ate:.4f} m -> {self.best.ate:.4f} m"]
+        for name, v in self.best.values.items():
+            lines.append(f"  {name:<22} {self.start.values.get(name, float('nan')):.3g} -> {v:.3g} {PARAMETERS[name].unit}")
+        return "\n".join(lines)
+
+
+class _Stop(Exception):
+    def __init__(self, why: str):
+        self.why = why
+
+
+def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
+         parameters: Optional[Sequence[str]] = None, bounds: Optional[Mapping[str, Tuple[float, float]]] = None,
+         budget: float = 120.0, max_evals: int = 100, consistency_weight: float = 0.0,
+         progress: bool = True) -> TuningResult:
+    """Search Q and R (and the other ``parameters``) that minimise the ATE on ``runs``.
+
+    Parameters
+    ----------
+    runs : :class:`TuningRun` objects (see :func:`runs_from_scenario`, :func:`runs_from_log`).
+    base : the configuration to start from and to keep everything else of (default: the
+        "default" preset).
+    parameters : names from ``PARAMETERS`` (default: ``DEFAULT_PARAMETERS``, without
+        ``gyro_variance`` when the base has no separate gyro update).
+    bounds : {name: (low, high)} in the parameter's SI unit, instead of its default bounds.
+    budget : wall-time limit of the search, s (one mapper evaluation in progress finishes).
+    max_evals : the most evaluations (each maps every run once), the base's included.
+    consistency_weight : w of the objective ATE x (1 + w (ln(NEES/3)^2 + ln(NIS/dof)^2)); 0: ATE alone.
+    progress : show a tqdm progress bar with the best ATE so far.
+    """
+    from scipy.optimize import minimize
+    from tqdm.auto import tqdm
+
+    runs = _check_runs(runs)
+    base = MapperConfig.preset("default") if base is None else base
+    if not isinstance(base, MapperConfig):
+        raise TypeError(f"base must be a MapperConfig, got {type(base).__name__}")
+    if parameters is None:
+        separate_gyro = base.ekf.gyro_variance is not None and base.ekf.heading_from == "icp+gyro"
+        parameters = [p for p in DEFAULT_PARAMETERS if p != "gyro_variance" or separate_gyro]
+    names = _check_names(parameters)
+    budget = float(budget)
+    if not (budget > 0.0) or not math.isfinite(budget):
+        raise ValueError(f"budget must be a positive number of seconds, got {budget}")
+    if isinstance(max_evals, bool) or int(max_evals) != max_evals or max_evals < 2:
+        raise ValueError(f"max_evals must be a whole number >= 2, got {max_evals}")
+    w = float(consistency_weight)
+    if not (w >= 0.0) or not math.isfinite(w):
+        raise ValueError(f"consistency_weight must be >= 0, got {consistency_weight}")
+    lo, hi = _log_bounds(names, bounds or {})
+    start_values = parameter_values(base, names)
+    x0 = np.clip(np.log10([start_values[n] for n in names]), lo, hi)
+
+    history: List[Evaluation] = []
+    cache: Dict[tuple, float] = {}
+    t_start = time.perf_counter()
+    bar = tqdm(total=int(max_evals), desc="tune", unit="eval", disable=not progress, leave=False)
+
+    def evaluate(x: np.ndarray) -> float:
+        key = tuple(np.round(x, 9))
+        if key in cache:
+            return cache[key]
+        if len(history) >= max_evals:
+            raise _Stop("max_evals")
+        if history and time.perf_counter() - t_start >= budget:
+            raise _Stop("budget")
+        values = {n: float(10.0 ** v) for n, v in zip(names, np.clip(x, lo, hi))}
+        ev = evaluate_config(apply_values(base, values), runs, consistency_weight=w, names=names)
+        history.append(ev)
+        cache[key] = ev.objective
+        bar.update(1)
+        bar.set_postfix(ate=f"{min(h.ate for h in history):.4f} m")
+        return ev.objective
+
+    stopped = "converged"
+    try:
+        history.append(evaluate_config(base, runs, consistency_weight=w, names=names))  # the base as given
+        bar.update(1)
+        minimize(evaluate, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
+                 options={"initial_simplex": _simplex(x0, lo, hi), "xatol": 0.02, "fatol": 1e-6,
+                          "maxfev": int(max_evals) + 10})
+    except _Stop as stop:
+        stopped = stop.why
+    finally:
+        bar.close()
+    best = min(history, key=lambda h: h.objective)
+    return TuningResult(copy.deepcopy(best.config), best, history[0], history, stopped, time.perf_counter() - t_start)
+
+
+def _log_bounds(names: Sequence[str], bounds: Mapping[str, Tuple[float, float]]) -> Tuple[np.ndarray, np.ndarray]:
+    unknown = set(bounds) - set(names)
+    if unknown:
+        raise ValueError(f"bounds name parameters that are not tuned: {sorted(unknown)}")
+    lo, hi = [], []
+    for n in names:
+        a, b = bounds.get(n, PARAMETERS[n].bounds)
+        if not (0.0 < float(a) < float(b)) or not math.isfinite(float(b)):
+            raise ValueError(f"bounds[{n!r}] must be (low, high) with 0 < low < high, got ({a}, {b})")
+        lo.append(math.log10(a))
+        hi.append(math.log10(b))
+    return np.array(lo), np.array(hi)
+
+
+def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, step: float = 1.0) -> np.ndarray:
+    """x0 and one vertex a decade away along each axis (towards the wider side of the bounds)."""
+    verts = [x0]
+    for i in range(x0.size):
+        v = x0.copy()
+        v[i] = x0[i] + step if hi[i] - x0[i] >= x0[i] - lo[i] else x0[i] - step
+        verts.append(np.clip(v, lo, hi))
+    return np.array(verts)
+
+
+# ------------------------------------------------------------------ the command line
+
+def add_tune_command(subparsers) -> None:
+    """Register ``lidarmap tune LOG --out config.yaml`` on an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "tune", help="search the EKF's Q and R that minimise the ATE on a run with ground truth",
+        description="Search the EKF's Q and R (log-space Nelder-Mead, bounded time) that minimise the ATE "
+                    "of the corrected trajectory on a run with ground truth, and write the configuration.")
+    p.add_argument("log", metavar="LOG", help="a lidarmap log with a ground-truth stream, or a scenario name "
+                                              "(thesis-a, thesis-b, office-loop, cluttered-room)")
+    p.add_argument("--out", required=True, help="where to write the tuned configuration (YAML)")
+    p.add_argument("--preset", default="default", help="base preset (default: %(default)s)")
+    p.add_argument("--config", help="base configuration YAML (instead of --preset)")
+    p.add_argument("--seeds", default="0", help="scenario seeds to tune on, comma-separated (default: %(default)s)")
+    p.add_argument("--duration", type=float, help="use only the first DURATION s of each run")
+    p.add_argument("--params", help=f"comma-separated parameters (default: {','.join(DEFAULT_PARAMETERS)})")
+    p.add_argument("--budget", type=float, default=120.0, help="time limit, s (default: %(default)s)")
+    p.add_argument("--max-evals", type=int, default=100, help="most evaluations (default: %(default)s)")
+    p.add_argument("--consistency", type=float, default=0.0,
+                   help="weight of the NEES/NIS consistency factor (default: %(default)s: ATE alone)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=tune_command)
+
+
+def tune_command(args) -> int:
+    """Handler of ``lidarmap tune``; returns the exit status."""
+    base = MapperConfig.from_yaml(args.config) if args.config else MapperConfig.preset(args.preset)
+    if Path(args.log).is_file():
+        runs = runs_from_log(args.log, args.duration)
+    else:
+        seeds = [int(s) for s in str(args.seeds).split(",") if s.strip()]
+        runs = runs_from_scenario(args.log, seeds, args.duration)
+    params = [s.strip() for s in args.params.split(",")] if args.params else None
+    result = tune(runs, base, parameters=params, budget=args.budget, max_evals=args.max_evals,
+                  consistency_weight=args.consistency, progress=not args.no_progress)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result.config.to_yaml(out)
+    print(result.summary())
+    print(f"wrote {out}")
+    return 0
