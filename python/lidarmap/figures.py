@@ -1,0 +1,442 @@
+"""The thesis's figures and tables, reproduced on the virtual robot (SPEC.md section 4).
+
+``lidarmap figures --out DIR`` (or :func:`make_figures`) simulates the thesis's scenarios A
+and B and writes, in the thesis's style (SPEC.md section 3.6):
+
+* ``fig21_scenario_a_standing_still.png``, ``fig22_scenario_a_predicted.png``,
+  ``fig23_scenario_a_corrected.png`` and ``fig25..27_scenario_b_*.png``: the map seen
+  standing still (the revolutions before the first motion command), the predicted
+  trajectory over the map and the corrected one over the map, from the thesis's program as
+  published (its gains and its observation bug);
+* ``scenario_a_configurations.png``, ``scenario_b_configurations.png``: the same run mapped
+  by each configuration side by side, with its ATE;
+* ``table2_scenario_a.{md,csv}``, ``table3_scenario_b.{md,csv}``: the thesis's Tables 2-3
+  with our map's distances and errors beside the thesis's numbers;
+* ``configurations.{md,csv}``: per scenario and configuration, the gains, the ATE of the
+  predicted and corrected trajectories against the ground truth and the MAE of the boards.
+
+Configurations (``CONFIGURATIONS``):
+
+``published``  the thesis's program (the "thesis" preset) with the scenario's gains and
+               the published observation bug, z = [0, 0, theta_gyro] (SPEC.md section 5);
+``fixed``      the same with the observation corrected, z = [t_x, t_y, theta_gyro];
+``default``    lidarmap's "default" preset;
+``tuned``      the "default" preset with Q and R searched by :func:`lidarmap.tuning.tune` on
+               other seeds of the same scenario (the figure's seed is held out).
+
+The thesis's gains, as we read them (SI, Q per second of motion: the thesis stepped its
+filter once a second). The thesis gives one set of numbers (SPEC.md 3.3: Q = diag(1 mm^2,
+1 mm^2, 0.001 rad^2), R = diag(400 mm^2, 400 mm^2, 0.001 rad^2)) and two descriptions:
+
+* scenario B, "trusting the control displacement and the IMU heading more": the published
+  numbers. The position process noise is 400 times below the ICP position's, so the
+  prediction carries the position; the gyro heading has the variance of one second of
+  heading process noise, so it pulls the heading about halfway each step.
+* scenario A, "balanced between the observation and the control input": the same R, with
+  the position process noise raised to equal it, Q = diag(400 mm^2, 400 mm^2, 0.001 rad^2),
+  so that prediction and observation weigh the same in every component.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .config import MapperConfig
+from .evaluation import obstacle_table
+from .mapper import Mapper
+from .obstacles import map_obstacle_distances
+from .recording import VELOCITY_COMMAND, Recording
+
+__all__ = [
+    "CONFIGURATIONS",
+    "SCENARIOS",
+    "ScenarioResult",
+    "add_figures_commands",
+    "configurations",
+    "make_figures",
+    "plot_consistency",
+    "reproduce",
+    "standing_still_until",
+    "thesis_gains",
+]
+
+_MM2 = 1e-6  # m^2 per mm^2
+
+#: The thesis's scenarios: figure numbers, table number, and its Tables 2-3
+#: {board: (measured by hand mm, from the map mm)} with the MAE it reported (mm).
+SCENARIOS = {
+    "thesis-a": {"letter": "a", "figures": (21, 22, 23), "table": 2, "mae_mm": 24.67,
+                 "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)}},
+    "thesis-b": {"letter": "b", "figures": (25, 26, 27), "table": 3, "mae_mm": 16.00,
+                 "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)}},
+}
+
+#: Configuration keys and their labels, in the order they are drawn and tabled.
+CONFIGURATIONS = {
+    "published": "thesis program as published",
+    "fixed": "thesis program, observation fixed",
+    "default": "lidarmap default",
+    "tuned": "lidarmap tuned",
+}
+
+
+def thesis_gains(scenario: str) -> Dict[str, List[float]]:
+    """The thesis's Q and R for scenario "thesis-a" or "thesis-b", SI (see the module docstring):
+    {"Q": [m^2/s, m^2/s, rad^2/s], "R": [m^2, m^2, rad^2]}."""
+    R = [400.0 * _MM2, 400.0 * _MM2, 1e-3]
+    if scenario == "thesis-a":  # balanced: Q = R
+        return {"Q": [400.0 * _MM2, 400.0 * _MM2, 1e-3], "R": R}
+    if scenario == "thesis-b":  # trusting the control displacement and the IMU heading
+        return {"Q": [1.0 * _MM2, 1.0 * _MM2, 1e-3], "R": R}
+    raise ValueError(f"scenario must be 'thesis-a' or 'thesis-b', got {scenario!r}")
+
+
+def configurations(scenario: str, tuned: Optional[MapperConfig] = None) -> Dict[str, MapperConfig]:
+    """{key: MapperConfig} of ``CONFIGURATIONS`` for a thesis scenario (``tuned`` only when given)."""
+    gains = thesis_gains(scenario)
+    out = {}
+    for key, bug in (("published", True), ("fixed", False)):
+        c = MapperConfig.preset("thesis")
+        c.ekf = dataclasses.replace(c.ekf, Q=list(gains["Q"]), R=list(gains["R"]), observation_bug=bug)
+        out[key] = c
+    out["default"] = MapperConfig.preset("default")
+    if tuned is not None:
+        if not isinstance(tuned, MapperConfig):
+            raise TypeError(f"tuned must be a MapperConfig, got {type(tuned).__name__}")
+        out["tuned"] = tuned
+    return out
+
+
+def standing_still_until(recording: Recording) -> float:
+    """Time (s) of the first command that moves the robot (the end of the run if none)."""
+    c = recording.commands
+    moving = ((c.code >= 1) & (c.code <= 4)) | ((c.code == VELOCITY_COMMAND) & ((c.v != 0) | (c.omega != 0)))
+    if moving.any():
+        return float(c.t[np.argmax(moving)])
+    return float(recording.lidar.t[-1]) if len(recording.lidar) else 0.0
+
+
+# ------------------------------------------------------------------ one scenario
+
+@dataclass
+class ScenarioResult:
+    """A thesis scenario mapped by every configuration.
+
+    ``mappers`` : {key: finished Mapper over the whole run}; ``still`` : the published
+    configuration's Mapper over the revolutions before the first motion (Fig. 21/25).
+    ``groundtruth`` : (N, 4) [t, x, y, theta]. ``true_m`` : {board: m} from the world's
+    geometry (the thesis's hand-measured values). ``still_m`` and ``after_m`` : the
+    distances measured on the maps (m or None). ``ate_m``, ``ate_predicted_m`` : ATE RMSE
+    (SE(2)-aligned) of the corrected and predicted trajectories, m.
+    """
+
+    scenario: str
+    seed: int
+    configs: Dict[str, MapperConfig]
+    mappers: Dict[str, Mapper]
+    still: Mapper
+    groundtruth: np.ndarray
+    sensor_start: np.ndarray
+    true_m: Dict[str, float]
+    still_m: Dict[str, Optional[float]]
+    after_m: Dict[str, Dict[str, Optional[float]]]
+    ate_m: Dict[str, float]
+    ate_predicted_m: Dict[str, float]
+    tuned_on: List[int] = field(default_factory=list)
+
+
+def _map(config: MapperConfig, recording: Recording, start) -> Mapper:
+    m = Mapper(config, start=start)
+    m.feed(recording)
+    m.finish()
+    return m
+
+
+def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None, tuned: Optional[MapperConfig] = None,
+              tune_seeds: Sequence[int] = (), tune_budget: float = 30.0, tune_evals: int = 60,
+              window: float = 0.15, progress: bool = False) -> ScenarioResult:
+    """Simulate a thesis scenario with ``seed`` and map it with every configuration.
+
+    ``duration`` : keep only the first that many seconds. ``tuned`` : the tuned
+    configuration to use; otherwise, when ``tune_seeds`` are given, one is searched on those
+    seeds (``tune_budget`` s, ``tune_evals`` evaluations at most). ``window`` : see
+    :func:`lidarmap.obstacles.map_obstacle_distances`.
+    """
+    from .sim import load_scenario
+    from .tuning import TuningRun, ate_against_truth, tune
+
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
+    sc = load_scenario(scenario)
+    rec = sc.run(seed=int(seed))
+    if duration is not None:
+        rec = rec.between(0.0, float(duration))
+    tuned_on: List[int] = []
+    if tuned is None and tune_seeds:
+        tuned_on = [int(s) for s in tune_seeds if int(s) != int(seed)]
+        runs = [TuningRun(_cut(sc.run(seed=s), duration), f"{scenario} seed {s}") for s in tuned_on]
+        tuned = tune(runs, budget=tune_budget, max_evals=tune_evals, progress=progress).config
+    configs = configurations(scenario, tuned)
+    gt = np.column_stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta])
+    mids = sc.world.landmark_midpoints(sc.sensor_start)
+    mappers = {k: _map(c, rec, sc.start) for k, c in configs.items()}
+    still = _map(configs["published"], rec.between(0.0, standing_still_until(rec)), sc.start)
+    measure = lambda grid: map_obstacle_distances(grid, sc.sensor_start, mids, window=window)  # noqa: E731
+    return ScenarioResult(
+        scenario=scenario, seed=int(seed), configs=configs, mappers=mappers, still=still, groundtruth=gt,
+        sensor_start=np.asarray(sc.sensor_start), true_m=sc.obstacle_distances(), still_m=measure(still.grid),
+        after_m={k: measure(m.grid) for k, m in mappers.items()},
+        ate_m={k: ate_against_truth(m.corrected, gt) for k, m in mappers.items()},
+        ate_predicted_m={k: ate_against_truth(m.predicted, gt) for k, m in mappers.items()},
+        tuned_on=tuned_on,
+    )
+
+
+def _cut(rec: Recording, duration: Optional[float]) -> Recording:
+    return rec if duration is None else rec.between(0.0, float(duration))
+
+
+# ------------------------------------------------------------------ figures
+
+def _figure_names(scenario: str) -> Tuple[str, str, str]:
+    s = SCENARIOS[scenario]
+    n, letter = s["figures"], s["letter"]
+    return (f"fig{n[0]}_scenario_{letter}_standing_still.png", f"fig{n[1]}_scenario_{letter}_predicted.png",
+            f"fig{n[2]}_scenario_{letter}_corrected.png")
+
+
+def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 120) -> List[Path]:
+    """Write the three thesis figures of the scenario and the side-by-side comparison; returns the paths.
+
+    The figures are drawn without pyplot, so this runs headless and leaves pyplot's backend alone."""
+    from matplotlib.figure import Figure
+
+    from .plots import plot_map
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    s = SCENARIOS[result.scenario]
+    letter = s["letter"].upper()
+    n = s["figures"]
+    pub = result.mappers["published"]
+    gt = result.groundtruth
+    start = result.sensor_start
+    names = _figure_names(result.scenario)
+    panels = [
+        (names[0], result.still.grid, None, None, None, start,
+         f"Fig. {n[0]} equivalent: scenario {letter} standing still"),
+        (names[1], pub.grid, pub.predicted, None, gt, pub.predicted[-1, 1:3] if len(pub.predicted) else start,
+         f"Fig. {n[1]} equivalent: scenario {letter}, predicted trajectory"),
+        (names[2], pub.grid, None, pub.corrected, gt, None,
+         f"Fig. {n[2]} equivalent: scenario {letter}, corrected trajectory"),
+    ]
+    paths = []
+    for name, grid, pred, corr, truth, robot, title in panels:
+        fig = Figure(figsize=(6.4, 5.6), layout="constrained")
+        plot_map(grid, pred, corr, groundtruth=truth, robot=robot, title=title, ax=fig.subplots())
+        fig.savefig(out / name, dpi=dpi)
+        paths.append(out / name)
+    keys = list(result.mappers)
+    fig = Figure(figsize=(4.0 * len(keys), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(keys), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        m = result.mappers[key]
+        plot_map(m.grid, m.predicted, m.corrected, groundtruth=gt, ax=ax, colorbar=False,
+                 title=f"{CONFIGURATIONS[key]}\nATE {result.ate_m[key] * 1000:.1f} mm")
+        ax.title.set_fontsize(9)
+        ax.set_xlim(-1.2, 2.0 if result.scenario == "thesis-a" else 1.2)
+        ax.set_ylim(-1.0, 1.0)
+    fig.suptitle(f"Scenario {letter} (seed {result.seed}): the same run, mapped by each configuration")
+    name = f"scenario_{s['letter']}_configurations.png"
+    fig.savefig(out / name, dpi=dpi)
+    paths.append(out / name)
+    return paths
+
+
+def plot_consistency(mapper: Mapper, groundtruth=None, *, axes=None, confidence: float = 0.95):
+    """Plot the filter's NEES (needs ``groundtruth``, (N, 4)) and NIS over time with their
+    two-sided chi-square ``confidence`` bands (dof 3 for NEES and pose updates, 1 for gyro
+    updates). Returns the figure."""
+    import matplotlib.pyplot as plt
+    from scipy.stats import chi2
+
+    from .tuning import nees
+
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    fig = axes[0].figure
+    lo, hi = (1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0
+    ax = axes[0]
+    if groundtruth is not None:
+        ne = nees(mapper, groundtruth)
+        ax.semilogy(ne[:, 0], ne[:, 1], ".", ms=3, color="tab:blue", label="NEES")
+        for q in (lo, hi):
+            ax.axhline(chi2.ppf(q, 3), color="k", ls=":", lw=1)
+        ax.axhline(3.0, color="k", lw=0.8, label="dof 3")
+        ax.set_title(f"NEES (mean {ne[:, 1].mean():.2f}, consistent: 3)" if len(ne) else "NEES")
+    ax.set_xlabel("t (s)")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    nis = mapper.nis
+    for dof, colour in ((3, "tab:green"), (1, "tab:orange")):
+        sel = nis[:, 2] == dof
+        if sel.any():
+            ax.semilogy(nis[sel, 0], nis[sel, 1], ".", ms=3, color=colour,
+                        label=f"NIS, {'pose' if dof == 3 else 'gyro'} (dof {dof}, mean {nis[sel, 1].mean():.2f})")
+            ax.axhline(chi2.ppf(hi, dof), color=colour, ls=":", lw=1)
+    ax.set_title("NIS with the upper chi-square bound")
+    ax.set_xlabel("t (s)")
+    ax.legend(fontsize=8)
+    return fig
+
+
+# ------------------------------------------------------------------ tables
+
+def _mm(v: Optional[float]) -> str:
+    return "" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f}"
+
+
+def table_rows(result: ScenarioResult) -> Tuple[List[str], List[List[str]]]:
+    """The scenario's Table 2/3: header and rows (mm, the MAE last)."""
+    thesis = SCENARIOS[result.scenario]
+    still = obstacle_table(result.true_m, result.still_m)
+    after = {k: obstacle_table(result.true_m, d) for k, d in result.after_m.items()}
+    header = ["obstacle", "true_mm", "thesis_map_mm", "thesis_error_mm", "still_map_mm", "still_error_mm"]
+    for k in after:
+        header += [f"{k}_map_mm", f"{k}_error_mm"]
+    rows = []
+    for i, (name, true_mm, map_mm, err) in enumerate(still.rows):
+        hand, th_map = thesis["rows"][name]
+        row = [name, f"{true_mm:.1f}", f"{th_map}", f"{abs(hand - th_map)}", _mm(map_mm), _mm(err)]
+        for t in after.values():
+            row += [_mm(t.rows[i][2]), _mm(t.rows[i][3])]
+        rows.append(row)
+    mae = ["MAE", "", "", f"{thesis['mae_mm']:.2f}", "", _mm(still.mae_mm)]
+    for t in after.values():
+        mae += ["", _mm(t.mae_mm)]
+    rows.append(mae)
+    return header, rows
+
+
+def _write_csv(path: Path, header: List[str], rows: List[List[str]]) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def _markdown(header: List[str], rows: List[List[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_tables(results: Sequence[ScenarioResult], out_dir: Union[str, Path]) -> List[Path]:
+    """Tables 2-3 and the configurations table, as Markdown and CSV; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for r in results:
+        s = SCENARIOS[r.scenario]
+        header, rows = table_rows(r)
+        stem = f"table{s['table']}_scenario_{s['letter']}"
+        _write_csv(out / f"{stem}.csv", header, rows)
+        labels = ["obstacle", "measured by hand (mm)", "thesis map (mm)", "thesis error (mm)",
+                  "lidarmap standing still (mm)", "error (mm)"]
+        for k in r.after_m:
+            labels += [f"after the run, {CONFIGURATIONS[k]} (mm)", "error (mm)"]
+        title = (f"Table {s['table']} - scenario {s['letter'].upper()} (seed {r.seed}): distance from the sensor at the "
+                 f"start to the middle of each board. The standing-still map is the thesis program's over the "
+                 f"revolutions before the robot moves; the others are each configuration's map after the run.\n\n")
+        (out / f"{stem}.md").write_text(title + _markdown(labels, rows), encoding="utf-8")
+        paths += [out / f"{stem}.csv", out / f"{stem}.md"]
+    header = ["scenario", "configuration", "Q", "R", "observation", "ate_corrected_m", "ate_predicted_m",
+              "mae_after_run_mm"]
+    rows = []
+    for r in results:
+        for k, m in r.mappers.items():
+            e = r.configs[k].ekf
+            R = "from ICP" if e.r_from_icp else _diag(e.R)
+            obs = "z = [0, 0, theta_gyro] (bug)" if e.observation_bug else (
+                "z = [t_x, t_y, theta_gyro]" if e.heading_from == "gyro" else "ICP pose + gyro heading")
+            mae = obstacle_table(r.true_m, r.after_m[k]).mae_mm
+            label = CONFIGURATIONS[k] + (f" (seeds {','.join(map(str, r.tuned_on))})" if k == "tuned" and r.tuned_on else "")
+            rows.append([r.scenario, label, _diag(e.Q), R, obs, f"{r.ate_m[k]:.4f}", f"{r.ate_predicted_m[k]:.4f}",
+                         _mm(mae)])
+    _write_csv(out / "configurations.csv", header, rows)
+    labels = ["scenario", "configuration", "Q (m^2/s, m^2/s, rad^2/s)", "R (m^2, m^2, rad^2)", "observation",
+              "ATE corrected (m)", "ATE predicted (m)", "MAE after the run (mm)"]
+    (out / "configurations.md").write_text(
+        "ATE: RMSE of the SE(2)-aligned positions against the ground truth, one pose per revolution.\n\n"
+        + _markdown(labels, rows), encoding="utf-8")
+    return paths + [out / "configurations.csv", out / "configurations.md"]
+
+
+def _diag(values) -> str:
+    return "diag(" + ", ".join(f"{float(v):.3g}" for v in values) + ")"
+
+
+# ------------------------------------------------------------------ everything at once
+
+def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional[float] = None,
+                 tuned: Optional[MapperConfig] = None, tune: bool = True, tune_budget: float = 30.0,
+                 tune_evals: int = 60, dpi: int = 120, progress: bool = False) -> Dict[str, object]:
+    """Write every figure and table to ``out_dir`` (headless); returns {"files": [paths],
+    "results": [ScenarioResult A, B]}.
+
+    ``seed`` : the simulation seed of the figures. ``duration`` : keep the first that many
+    seconds of each scenario. ``tuned`` : a tuned configuration to show; otherwise, with
+    ``tune``, one is searched per scenario on the three seeds after ``seed`` (``tune_budget``
+    s and ``tune_evals`` evaluations at most each); ``tune=False`` leaves it out.
+    ``dpi`` : of the PNG files.
+    """
+    seeds = [s for s in range(int(seed) + 1, int(seed) + 4)] if tune else []
+    results = [reproduce(name, seed, duration=duration, tuned=tuned, tune_seeds=seeds, tune_budget=tune_budget,
+                         tune_evals=tune_evals, progress=progress) for name in SCENARIOS]
+    files: List[Path] = []
+    for r in results:
+        files += write_figures(r, out_dir, dpi=dpi)
+    files += write_tables(results, out_dir)
+    return {"files": files, "results": results}
+
+
+def figures_command(args) -> int:
+    """Handler of ``lidarmap figures``; returns the exit status."""
+    tuned = MapperConfig.from_yaml(args.tuned) if args.tuned else None
+    res = make_figures(args.out, seed=args.seed, duration=args.duration, tuned=tuned, tune=not args.no_tune,
+                       tune_budget=args.tune_budget, tune_evals=args.tune_evals, dpi=args.dpi,
+                       progress=not args.no_progress)
+    for r in res["results"]:
+        still = obstacle_table(r.true_m, r.still_m)
+        print(f"{r.scenario}: standing-still MAE {_mm(still.mae_mm)} mm (thesis {SCENARIOS[r.scenario]['mae_mm']:.2f} mm); "
+              + ", ".join(f"ATE {k} {v:.4f} m" for k, v in r.ate_m.items()))
+    for p in res["files"]:
+        print(p)
+    return 0
+
+
+def add_figures_commands(subparsers) -> None:
+    """Register ``lidarmap figures`` and ``lidarmap tune`` on an argparse subparsers object."""
+    from .tuning import add_tune_command
+
+    p = subparsers.add_parser(
+        "figures", help="reproduce the thesis's Figures 21-27 and Tables 2-3 on the virtual robot",
+        description="Simulate the thesis's scenarios A and B and write the equivalents of Figures 21-23 and "
+                    "25-27, Tables 2-3 (Markdown and CSV) and the ATE of each configuration.")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--seed", type=int, default=0, help="simulation seed of the figures (default: %(default)s)")
+    p.add_argument("--duration", type=float, help="keep only the first DURATION s of each scenario")
+    p.add_argument("--tuned", help="a tuned configuration YAML to show instead of tuning one")
+    p.add_argument("--no-tune", action="store_true", help="leave the tuned configuration out")
+    p.add_argument("--tune-budget", type=float, default=30.0, help="tuning time per scenario, s (default: %(default)s)")
+    p.add_argument("--tune-evals", type=int, default=60, help="tuning evaluations per scenario (default: %(default)s)")
+    p.add_argument("--dpi", type=int, default=120, help="resolution of the PNG files (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=figures_command)
+    add_tune_command(subparsers)
