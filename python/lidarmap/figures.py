@@ -264,6 +264,7 @@ def plot_consistency(mapper: Mapper, groundtruth=None, *, axes=None, confidence:
     two-sided chi-square ``confidence`` bands (dof 3 for NEES and pose updates, 1 for gyro
     updates). Returns the figure."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, NullFormatter
     from scipy.stats import chi2
 
     from .tuning import nees
@@ -293,6 +294,9 @@ def plot_consistency(mapper: Mapper, groundtruth=None, *, axes=None, confidence:
     ax.set_title("NIS with the upper chi-square bound")
     ax.set_xlabel("t (s)")
     ax.legend(fontsize=8)
+    for ax in axes:  # plain tick labels: log-scale mathtext labels cost most of a redraw
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
     return fig
 
 

@@ -1,0 +1,74 @@
+"""The notebooks run top to bottom, headless, and are committed without outputs.
+
+Each notebook's cell tagged ``parameters`` gets a few overrides appended (shorter searches,
+output in a temporary directory) before nbclient executes it on the ``python3`` kernel
+(jupyter_client starts it with this interpreter). The widgets' callbacks are driven by the
+notebooks' own cells, so their outputs are checked here.
+"""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+pytest.importorskip("ipykernel")
+pytest.importorskip("ipywidgets")
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+
+
+def execute(name: str, overrides: str, cwd: Path, timeout: int = 180):
+    """The executed notebook and all its stream output as one string."""
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    params = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
+    assert len(params) == 1, "each notebook has one cell tagged 'parameters'"
+    params[0].source += "\n" + overrides
+    old = os.environ.get("MPLBACKEND")
+    os.environ["MPLBACKEND"] = "Agg"  # inherited by the kernel
+    try:
+        nbclient.NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(cwd)}}).execute()
+    finally:
+        if old is None:
+            os.environ.pop("MPLBACKEND", None)
+        else:
+            os.environ["MPLBACKEND"] = old
+    text = "".join(o["text"] for c in nb.cells for o in c.get("outputs", []) if o.get("output_type") == "stream")
+    return nb, text
+
+
+def test_ekf_tuning_notebook_reruns_from_its_widgets(tmp_path):
+    nb, text = execute("ekf_tuning.ipynb", "TUNE_BUDGET = 5.0\nTUNE_EVALS = 8", tmp_path)
+    ates = {k: float(v) for k, v in re.findall(r"(control input|observation|bug): +ATE ([0-9.]+) mm", text)}
+    assert set(ates) == {"control input", "observation", "bug"}, text
+    # The sliders and the check box changed the run: the published bug wrecks scenario A.
+    assert ates["bug"] > 5 * max(ates["control input"], ates["observation"])
+    m = re.search(r"median rerun: (\d+) ms, of which the mapper (\d+) ms", text)
+    assert m, text
+    assert int(m.group(2)) < int(m.group(1)) < 10000
+    assert "evaluations in" in text and "ATE" in text  # the tune button's handler ran
+    # The figure reached the Image widget: its PNG is in the stored widget state.
+    state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
+    assert any(w["model_name"] == "ImageModel" for w in state.values())
+
+
+def test_thesis_notebook_regenerates_the_figures_and_tables(tmp_path):
+    out = tmp_path / "figures"
+    _, text = execute("thesis.ipynb", f"OUT = {str(out)!r}\nTUNE = False\nDURATION = 4.0", tmp_path)
+    assert "forward: v = 439.8 mm/s" in text and "no 2 pi jump" in text
+    for name in ("fig21_scenario_a_standing_still.png", "fig27_scenario_b_corrected.png", "table2_scenario_a.md",
+                 "table3_scenario_b.csv", "configurations.md"):
+        assert (out / name).is_file(), name
+
+
+@pytest.mark.parametrize("name", ["ekf_tuning.ipynb", "thesis.ipynb"])
+def test_committed_without_outputs(name):
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            assert cell.outputs == [] and cell.execution_count is None, f"{name}: clear the outputs before committing"
+    assert "widgets" not in nb.metadata
