@@ -13,7 +13,7 @@ FUZZ_APT_PACKAGES := clang
 FUZZ_SECONDS ?= 12        # per fuzz target in `make test` (two targets)
 FUZZ_LONG_SECONDS ?= 600  # per fuzz target in `make fuzz`
 
-.PHONY: all demo test test-cpp test-python test-asan bench firmware fuzz fuzz-quick fuzz-build setup deps clean
+.PHONY: all demo figures test test-cpp test-python test-asan bench firmware fuzz fuzz-quick fuzz-build setup deps clean
 
 all: test
 
@@ -52,6 +52,11 @@ demo: setup
 	$(VENV)/bin/lidarmap demo --out $(OUT) --no-window
 
 test: setup test-cpp test-python fuzz-quick
+
+# The thesis's Figures 21-23 and 25-27 and Tables 2-3 from the virtual robot (about a minute).
+FIGURES_OUT ?= out/figures
+figures: setup
+	$(VPY) -m lidarmap.figures --out $(FIGURES_OUT)
 
 test-cpp: deps
 	cmake -S . -B build/cpp -DLIDARMAP_BUILD_TESTS=ON -DCMAKE_BUILD_TYPE=Release

@@ -95,3 +95,14 @@ def test_standing_still_ends_at_the_first_motion_command():
     assert standing_still_until(rec) == 2.0
     rec = Recording(commands=Commands(t=[0.0, 1.5], code=[-1, -1], v=[0.0, 0.2], omega=[0.0, 0.0]))
     assert standing_still_until(rec) == 1.5
+
+
+def test_module_entry_point_has_the_command_s_options(capsys):
+    from lidarmap.figures import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--out", "--seed", "--duration", "--tuned", "--no-tune", "--tune-budget", "--dpi"):
+        assert option in text

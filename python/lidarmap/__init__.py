@@ -25,7 +25,7 @@ from . import protocol, x4
 __version__ = "0.1.0"
 
 # Submodules imported on first use, so that ``import lidarmap`` stays light.
-_LAZY_SUBMODULES = ("evaluation", "io", "sim")
+_LAZY_SUBMODULES = ("evaluation", "figures", "io", "obstacles", "sim", "tuning")
 
 
 def __getattr__(name: str):
@@ -48,15 +48,18 @@ __all__ = [
     "Recording",
     "compose",
     "evaluation",
+    "figures",
     "icp",
     "inverse",
     "io",
     "matrix_to_pose",
+    "obstacles",
     "polar_to_cartesian",
     "pose_to_matrix",
     "read_log",
     "sim",
     "transform_points",
+    "tuning",
     "wrap_angle",
     "write_log",
     "X4Decoder",

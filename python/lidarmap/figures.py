@@ -59,6 +59,7 @@ __all__ = [
     "ScenarioResult",
     "add_figures_commands",
     "configurations",
+    "main",
     "make_figures",
     "plot_consistency",
     "reproduce",
@@ -169,7 +170,7 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
     :func:`lidarmap.obstacles.map_obstacle_distances`.
     """
     from .sim import load_scenario
-    from .tuning import TuningRun, ate_against_truth, tune
+    from .tuning import ate_against_truth, runs_from_scenario, tune
 
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
@@ -180,7 +181,7 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
     tuned_on: List[int] = []
     if tuned is None and tune_seeds:
         tuned_on = [int(s) for s in tune_seeds if int(s) != int(seed)]
-        runs = [TuningRun(_cut(sc.run(seed=s), duration), f"{scenario} seed {s}") for s in tuned_on]
+        runs = runs_from_scenario(scenario, tuned_on, duration)
         tuned = tune(runs, budget=tune_budget, max_evals=tune_evals, progress=progress).config
     configs = configurations(scenario, tuned)
     gt = np.column_stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta])
@@ -196,10 +197,6 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
         ate_predicted_m={k: ate_against_truth(m.predicted, gt) for k, m in mappers.items()},
         tuned_on=tuned_on,
     )
-
-
-def _cut(rec: Recording, duration: Optional[float]) -> Recording:
-    return rec if duration is None else rec.between(0.0, float(duration))
 
 
 # ------------------------------------------------------------------ figures
@@ -425,14 +422,31 @@ def figures_command(args) -> int:
     return 0
 
 
+_DESCRIPTION = ("Simulate the thesis's scenarios A and B and write the equivalents of Figures 21-23 and 25-27, "
+                "Tables 2-3 (Markdown and CSV) and the ATE of each configuration.")
+
+
 def add_figures_commands(subparsers) -> None:
     """Register ``lidarmap figures`` and ``lidarmap tune`` on an argparse subparsers object."""
     from .tuning import add_tune_command
 
-    p = subparsers.add_parser(
-        "figures", help="reproduce the thesis's Figures 21-27 and Tables 2-3 on the virtual robot",
-        description="Simulate the thesis's scenarios A and B and write the equivalents of Figures 21-23 and "
-                    "25-27, Tables 2-3 (Markdown and CSV) and the ATE of each configuration.")
+    p = subparsers.add_parser("figures", help="reproduce the thesis's Figures 21-27 and Tables 2-3 on the virtual robot",
+                              description=_DESCRIPTION)
+    _figures_arguments(p)
+    add_tune_command(subparsers)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m lidarmap.figures --out DIR [...]``: the same as ``lidarmap figures``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m lidarmap.figures", description=_DESCRIPTION)
+    _figures_arguments(parser)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def _figures_arguments(p) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, default=0, help="simulation seed of the figures (default: %(default)s)")
     p.add_argument("--duration", type=float, help="keep only the first DURATION s of each scenario")
@@ -443,4 +457,7 @@ def add_figures_commands(subparsers) -> None:
     p.add_argument("--dpi", type=int, default=120, help="resolution of the PNG files (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=figures_command)
-    add_tune_command(subparsers)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
