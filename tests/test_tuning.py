@@ -169,3 +169,43 @@ def test_tune_command_writes_a_loadable_config(tmp_path, capsys):
     cfg = MapperConfig.from_yaml(out)
     assert not cfg.ekf.r_from_icp and cfg.ekf.Q[0] == cfg.ekf.Q[1]
     assert "5 evaluations" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ runs from logs and windows
+
+def test_runs_from_a_log_file(tmp_path):
+    from lidarmap.log import write_log
+    from lidarmap.tuning import runs_from_log
+
+    rec = runs_from_scenario("thesis-b", seeds=[2], duration=3.0)[0].recording
+    path = write_log(tmp_path / "run.lmlog", rec)
+    run = runs_from_log(path)[0]
+    np.testing.assert_array_equal(run.groundtruth[:, 0], rec.truth.t)
+    np.testing.assert_array_equal(run.start, [rec.truth.x[0], rec.truth.y[0], rec.truth.theta[0]])
+    assert len(runs_from_log(path, duration=1.0)[0].recording.lidar) < len(rec.lidar)
+
+
+def test_split_run_windows_start_from_the_truth_with_the_gyro_rebased():
+    from lidarmap.tuning import split_run
+
+    run = runs_from_scenario("thesis-b", seeds=[2])[0]  # turns in place from 2 s to about 3 s
+    windows = split_run(run, 1.25)
+    assert [w.name for w in windows] == [f"thesis-b seed 2 [{a}, {b}) s" for a, b in
+                                         (("0", "1.25"), ("1.25", "2.5"), ("2.5", "3.75"), ("3.75", "4.96"))]
+    assert sum(len(w.recording.lidar) for w in windows) == len(run.recording.lidar)
+    for w in windows:
+        t0 = w.recording.truth.t[0]
+        np.testing.assert_allclose(w.start, run.groundtruth[run.groundtruth[:, 0] == t0, 1:4][0])
+        assert min(w.recording.gyro.yaw[0], 2 * np.pi - w.recording.gyro.yaw[0]) < 0.07  # one gyro step at most
+
+    def final_heading_error(r):
+        m = run_mapper(MapperConfig.preset("default"), r)
+        truth = np.interp(m.corrected[:, 0], r.groundtruth[:, 0], np.unwrap(r.groundtruth[:, 3]))
+        return np.abs(np.angle(np.exp(1j * (m.corrected[-3:, 3] - truth[-3:])))).max()
+
+    # The window that starts half-way through the turn ends with the right heading; cut naively,
+    # the gyro's yaw would add the half turn made before the window.
+    assert final_heading_error(windows[2]) < 0.1
+    assert final_heading_error(TuningRun(run.recording.between(2.5, 3.75))) > 2.0
+    with pytest.raises(ValueError, match="duration"):
+        split_run(run, 0.0)

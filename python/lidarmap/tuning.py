@@ -202,7 +202,7 @@ def split_run(run: TuningRun, length: float) -> List[TuningRun]:
     out = []
     for k, t0 in enumerate(starts):
         t1 = t_last + 1.0 if k == len(starts) - 1 else t0 + d
-        out.append(TuningRun(_window(rec, float(t0), float(t1)), f"{run.name} [{t0:.0f}, {min(t1, t_last):.0f}) s"))
+        out.append(TuningRun(_window(rec, float(t0), float(t1)), f"{run.name} [{t0:g}, {min(t1, t_last):g}) s"))
     return out
 
 
