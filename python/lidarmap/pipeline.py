@@ -133,12 +133,24 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
         from tqdm import tqdm
 
         it = tqdm(it, unit="scan", desc="mapping")
+    last_t, backwards = -np.inf, 0
     for k in it:
         s = log[k]
-        mapper.add_scan(s.time, s.ranges, s.angles, odometry=s.odometry)
+        # A few logs (Intel) hold scans stamped before their predecessor: they are mapped at
+        # the previous time (no prediction), counted and reported.
+        t = s.time
+        if t < last_t:
+            backwards += 1
+            t = last_t
+        last_t = t
+        mapper.add_scan(t, s.ranges, s.angles, odometry=s.odometry)
+    if backwards:
+        import warnings
+
+        warnings.warn(f"{p}: {backwards} scan(s) stamped before their predecessor were mapped at the previous time")
     gt = None
     if log.reference_poses is not None:
         gt = np.column_stack([log.times[:n], log.reference_poses[:n]])
-    info = {"format": log.format, "scans": n, "duration_s": float(log.times[n - 1] - log.times[0]) if n else 0.0,
+    info = {"format": log.format, "scans": n, "backward_times": backwards, "duration_s": float(log.times[n - 1] - log.times[0]) if n else 0.0,
             "read_s": read_s, "wall_s": time.perf_counter() - t0, "log": log}
     return MappingRun(mapper, gt, info)
