@@ -357,8 +357,8 @@ def write_tables(results: Sequence[ScenarioResult], out_dir: Union[str, Path]) -
                  f"revolutions before the robot moves; the others are each configuration's map after the run.\n\n")
         (out / f"{stem}.md").write_text(title + _markdown(labels, rows), encoding="utf-8")
         paths += [out / f"{stem}.csv", out / f"{stem}.md"]
-    header = ["scenario", "configuration", "Q", "R", "observation", "ate_corrected_m", "ate_predicted_m",
-              "mae_after_run_mm"]
+    header = ["scenario", "configuration", "Q", "R", "gyro_variance", "observation", "ate_corrected_m",
+              "ate_predicted_m", "mae_after_run_mm"]
     rows = []
     for r in results:
         for k, m in r.mappers.items():
@@ -368,11 +368,12 @@ def write_tables(results: Sequence[ScenarioResult], out_dir: Union[str, Path]) -
                 "z = [t_x, t_y, theta_gyro]" if e.heading_from == "gyro" else "ICP pose + gyro heading")
             mae = obstacle_table(r.true_m, r.after_m[k]).mae_mm
             label = CONFIGURATIONS[k] + (f" (seeds {','.join(map(str, r.tuned_on))})" if k == "tuned" and r.tuned_on else "")
-            rows.append([r.scenario, label, _diag(e.Q), R, obs, f"{r.ate_m[k]:.4f}", f"{r.ate_predicted_m[k]:.4f}",
-                         _mm(mae)])
+            gyro = "" if e.gyro_variance is None or e.heading_from == "gyro" else f"{e.gyro_variance:.3g}"
+            rows.append([r.scenario, label, _diag(e.Q), R, gyro, obs, f"{r.ate_m[k]:.4f}",
+                         f"{r.ate_predicted_m[k]:.4f}", _mm(mae)])
     _write_csv(out / "configurations.csv", header, rows)
-    labels = ["scenario", "configuration", "Q (m^2/s, m^2/s, rad^2/s)", "R (m^2, m^2, rad^2)", "observation",
-              "ATE corrected (m)", "ATE predicted (m)", "MAE after the run (mm)"]
+    labels = ["scenario", "configuration", "Q (m^2/s, m^2/s, rad^2/s)", "R (m^2, m^2, rad^2)", "gyro (rad^2)",
+              "observation", "ATE corrected (m)", "ATE predicted (m)", "MAE after the run (mm)"]
     (out / "configurations.md").write_text(
         "ATE: RMSE of the SE(2)-aligned positions against the ground truth, one pose per revolution.\n\n"
         + _markdown(labels, rows), encoding="utf-8")
