@@ -235,9 +235,9 @@ def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 
     ]
     paths = []
     for name, grid, pred, corr, truth, robot, title in panels:
-        fig = Figure(figsize=(6.4, 5.6), layout="constrained")
+        fig = Figure(figsize=(6.4, 5.6))
         plot_map(grid, pred, corr, groundtruth=truth, robot=robot, title=title, ax=fig.subplots())
-        fig.savefig(out / name, dpi=dpi)
+        fig.savefig(out / name, dpi=dpi, bbox_inches="tight")
         paths.append(out / name)
     keys = list(result.mappers)
     fig = Figure(figsize=(4.0 * len(keys), 3.6), layout="constrained")
