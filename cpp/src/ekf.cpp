@@ -81,7 +81,7 @@ void Ekf::predict(double v, double omega, double dt) {
   const Mat3 F = unicycle_jacobian(x_, v, omega, dt);  // at the prior mean (eq. 29.1)
   x_ = unicycle_motion(x_, v, omega, dt);              // eq. 6 / 19
   P_ = F * P_ * F.transpose() + Q_ * dt;               // eq. 20
-  P_ = 0.5 * (P_ + P_.transpose());
+  P_ = (0.5 * (P_ + P_.transpose())).eval();  // eval: P_ appears on both sides
 }
 
 void Ekf::predict_delta(const Vec3& delta, double dt) {
@@ -90,7 +90,7 @@ void Ekf::predict_delta(const Vec3& delta, double dt) {
   const Mat3 F = odometry_jacobian(x_, delta);
   x_ = odometry_motion(x_, delta);
   P_ = F * P_ * F.transpose() + Q_ * dt;
-  P_ = 0.5 * (P_ + P_.transpose());
+  P_ = (0.5 * (P_ + P_.transpose())).eval();  // eval: P_ appears on both sides
 }
 
 void Ekf::update_linear(const Eigen::VectorXd& z, const Eigen::MatrixXd& H, const Eigen::MatrixXd& R,
@@ -109,7 +109,7 @@ void Ekf::update_linear(const Eigen::VectorXd& z, const Eigen::MatrixXd& H, cons
       y[i] = wrap_angle(y[i]);
   const Eigen::MatrixXd PHt = P_ * H.transpose();
   Eigen::MatrixXd S = H * PHt + R;  // eq. 24
-  S = 0.5 * (S + S.transpose());
+  S = (0.5 * (S + S.transpose())).eval();
   Eigen::LDLT<Eigen::MatrixXd> ldlt(S);
   if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all())
     throw std::runtime_error("innovation covariance S is not positive definite");
@@ -120,7 +120,7 @@ void Ekf::update_linear(const Eigen::VectorXd& z, const Eigen::MatrixXd& H, cons
   // Joseph form (I - K H) P (I - K H)^T + K R K^T: symmetric and PSD whatever the gain.
   const Mat3 IKH = Mat3::Identity() - K * H;
   P_ = IKH * P_ * IKH.transpose() + K * R * K.transpose();
-  P_ = 0.5 * (P_ + P_.transpose());
+  P_ = (0.5 * (P_ + P_.transpose())).eval();  // eval: P_ appears on both sides
   nis_ = y.dot(ldlt.solve(y));
   innovation_ = y;
   S_ = S;

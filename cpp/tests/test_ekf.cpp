@@ -69,6 +69,23 @@ TEST(Ekf, StaysSymmetricPositiveDefinite) {
   }
 }
 
+// The symmetrisation P = (P + P^T) / 2 must read the old P only: written in place it
+// reads half-updated coefficients and leaves P a rounding error away from symmetric.
+TEST(Ekf, CovarianceIsExactlySymmetricAfterEveryStep) {
+  std::mt19937 rng(4);
+  std::normal_distribution<double> g(0, 1);
+  Ekf f(Vec3::Zero(), Mat3::Identity() * 1e-2, Vec3(1e-3, 2e-3, 3e-3).asDiagonal(),
+        Vec3(4e-4, 5e-4, 1e-3).asDiagonal());
+  for (int k = 0; k < 200; ++k) {
+    f.predict(0.3 + 0.1 * g(rng), 0.7 * g(rng), 0.1);
+    ASSERT_TRUE(f.P() == f.P().transpose()) << "predict, step " << k;
+    f.predict_delta(Vec3(0.02 * g(rng), 0.01 * g(rng), 0.05 * g(rng)), 0.1);
+    ASSERT_TRUE(f.P() == f.P().transpose()) << "predict_delta, step " << k;
+    f.update_pose(f.x() + 1e-2 * Vec3(g(rng), g(rng), g(rng)), Vec3(1e-3, 2e-3, 5e-4).asDiagonal());
+    ASSERT_TRUE(f.P() == f.P().transpose()) << "update_pose, step " << k;
+  }
+}
+
 TEST(Ekf, UpdateMatchesKalmanFormulaAndNis) {
   const Mat3 P0 = Vec3(0.04, 0.09, 0.01).asDiagonal();
   const Mat3 R = Vec3(0.01, 0.01, 0.04).asDiagonal();
