@@ -20,6 +20,7 @@ Every value is SI (m, rad, s; covariances in m^2 and rad^2). Two presets:
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Union
@@ -72,9 +73,11 @@ class IcpConfig:
         local map after the robot moved this far or turned this much.
     local_map_keyframes : keyframes kept in the local map.
     voxel : the local map keeps one point per voxel of this side, m.
-    coarse_distance : when set, a point-to-point alignment with this gate (m) and a Cauchy
-        kernel first, so that a poor prediction (odometry heading during fast turns) still
-        lands in the fine alignment's basin; None: the fine alignment alone.
+    recover : when the alignment from the prediction is not acceptable, or the prediction
+        disagrees with the constant-velocity extrapolation of the corrected trajectory
+        (odometry stalls, slips and jumps), also align from that extrapolation and from
+        the prediction rotated in steps of ``recover_step`` out to +-``recover_angle``
+        (rad); the best acceptable result wins.
     """
 
     mode: str = "scan_to_map"
@@ -86,11 +89,13 @@ class IcpConfig:
     kernel_scale: float = 0.03
     min_fitness: float = 0.5
     max_rmse: float = 0.05
-    keyframe_distance: float = 0.1
-    keyframe_angle: float = 0.1
-    local_map_keyframes: int = 20
+    keyframe_distance: float = 0.5
+    keyframe_angle: float = 0.2
+    local_map_keyframes: int = 30
     voxel: float = 0.02
-    coarse_distance: Optional[float] = None
+    recover: bool = True
+    recover_angle: float = 0.6
+    recover_step: float = 0.1
 
 
 @dataclass
@@ -180,7 +185,7 @@ class MapperConfig:
                 preset_name="thesis",
                 scan=ScanConfig(min_range=0.12, max_range=1.0, deskew=False, min_points=3),
                 icp=IcpConfig(mode="scan_to_scan", method="point_to_point", max_distance=0.04, max_iterations=500,
-                              tolerance=1e-6, kernel="none", min_fitness=0.0, max_rmse=float("inf")),
+                              tolerance=1e-6, kernel="none", min_fitness=0.0, max_rmse=float("inf"), recover=False),
                 ekf=EkfConfig(P0=[0.01 * _MM2, 0.01 * _MM2, 0.01], Q=[1.0 * _MM2, 1.0 * _MM2, 0.001],
                               R=[400.0 * _MM2, 400.0 * _MM2, 0.001], r_from_icp=False, gyro_variance=None,
                               heading_from="gyro"),
@@ -250,8 +255,8 @@ class MapperConfig:
         _check(0.0 <= i.min_fitness <= 1.0, "icp.min_fitness", "in [0, 1]")
         _check(i.max_rmse > 0, "icp.max_rmse", "> 0 (m)")
         _check(int(i.local_map_keyframes) >= 1, "icp.local_map_keyframes", ">= 1")
-        _check(i.coarse_distance is None or float(i.coarse_distance) > i.max_distance, "icp.coarse_distance",
-               "null or larger than icp.max_distance (m)")
+        _check(0.0 < i.recover_step <= math.pi and 0.0 <= i.recover_angle <= math.pi, "icp.recover_step/recover_angle",
+               "0 < recover_step <= pi and 0 <= recover_angle <= pi (rad)")
         for name, nonneg in (("P0", False), ("Q", True), ("R", False), ("r_floor", True)):
             v = np.asarray(getattr(e, name), dtype=float)
             _check(v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),

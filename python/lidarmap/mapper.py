@@ -62,6 +62,7 @@ class MapperStats:
     predictions: int = 0
     gyro_updates: int = 0
     keyframes: int = 0
+    recovery_attempts: int = 0
     icp_iterations: List[int] = field(default_factory=list)
 
     def as_dict(self) -> Dict[str, float]:
@@ -70,6 +71,7 @@ class MapperStats:
             "revolutions": self.revolutions, "aligned": self.aligned, "rejected": self.rejected,
             "too_few_points": self.too_few_points, "predictions": self.predictions,
             "gyro_updates": self.gyro_updates, "keyframes": self.keyframes,
+            "recovery_attempts": self.recovery_attempts,
             "icp_iterations_median": float(np.median(it)),
         }
 
@@ -125,7 +127,7 @@ class Mapper:
         self._t_acc = np.eye(3)  # the thesis's accumulated scan-to-scan transform (eq. 28)
         self._keyframes: Deque[np.ndarray] = deque(maxlen=c.icp.local_map_keyframes)
         self._keyframe_pose: Optional[np.ndarray] = None
-        self._matcher: Optional[tuple] = None  # (fine, coarse) matchers of the local map
+        self._matcher: Optional[IcpMatcher] = None  # the local map's matcher
         self._last_log_odometry: Optional[np.ndarray] = None
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
@@ -439,26 +441,17 @@ class Mapper:
         self._covariances.append(self.ekf.P)
         return 1
 
-    def _icp(self, source: np.ndarray, target, init, matchers=None) -> IcpResult:
-        """Align ``source`` to ``target`` (coarse stage first when configured); ``matchers``:
-        the (fine, coarse) IcpMatchers of ``target`` when the caller keeps them (a matcher's
-        search grid is sized by the first gate it is asked for, so each stage has its own)."""
+    def _icp(self, source: np.ndarray, matcher: IcpMatcher, init) -> IcpResult:
         i = self.config.icp
-        m, mc = matchers if matchers is not None else (IcpMatcher(target), None)
-        if i.coarse_distance is not None:
-            # The coarse stage works on 10 cm voxels of both clouds: a wide gate over full
-            # density would cost more than the fine alignment.
-            mc = mc if mc is not None else IcpMatcher(_voxel(target, 0.1))
-            coarse = mc.align(_voxel(source, 0.1), init=init, max_distance=i.coarse_distance, max_iterations=30, tolerance=1e-4,
-                             method="point_to_point", kernel="cauchy", kernel_scale=0.5 * i.coarse_distance)
-            if coarse.correspondences >= 10:
-                init = coarse.matrix
-        return m.align(source, init=init, max_distance=i.max_distance, max_iterations=i.max_iterations,
-                       tolerance=i.tolerance, method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
+        return matcher.align(source, init=init, max_distance=i.max_distance, max_iterations=i.max_iterations,
+                             tolerance=i.tolerance, method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
+
+    def _acceptable(self, r: IcpResult) -> bool:
+        i = self.config.icp
+        return bool(r.converged and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse)
 
     def _trust(self, r: IcpResult) -> bool:
-        i = self.config.icp
-        ok = r.converged and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse
+        ok = self._acceptable(r)
         self.stats.icp_iterations.append(r.iterations)
         if ok:
             self.stats.aligned += 1
@@ -492,7 +485,7 @@ class Mapper:
         prev, self._previous_points = self._previous_points, pts
         if prev is None:
             return False
-        r = self._icp(pts, prev, None)
+        r = self._icp(pts, IcpMatcher(prev), None)
         if not self._trust(r):
             return False
         self._t_acc = self._t_acc @ r.matrix
@@ -504,7 +497,7 @@ class Mapper:
         """ICP against the local map of recent keyframes, from the EKF's prediction."""
         trusted = False
         if self._matcher is not None:
-            r = self._icp(pts, None, pose_to_matrix(self.ekf.x), self._matcher)
+            r = self._match_local_map(pts, t)
             if self._trust(r):
                 self._update(_pose_of(r.matrix), self._observation_noise(r), t)
                 trusted = True
@@ -513,16 +506,70 @@ class Mapper:
             world = _core.transform_points(pose_to_matrix(pose), np.ascontiguousarray(pts))
             self._keyframes.append(world)
             self._keyframe_pose = pose
-            local_map = _voxel(np.concatenate(list(self._keyframes)), self.config.icp.voxel)
-            coarse = IcpMatcher(_voxel(local_map, 0.1)) if self.config.icp.coarse_distance is not None else None
-            self._matcher = (IcpMatcher(local_map), coarse)
+            self._matcher = IcpMatcher(_voxel(np.concatenate(list(self._keyframes)), self.config.icp.voxel))
             self.stats.keyframes += 1
         return trusted
+
+    def _match_local_map(self, pts: np.ndarray, t: float) -> IcpResult:
+        """Align to the local map from the EKF's prediction; with ``icp.recover``, also from
+        other starts when that prediction is doubtful.
+
+        Odometry stalls, slips and jumps (a wheel off the floor, a log's frozen odometry
+        followed by its whole increment at once) put the prediction out of the gate's reach,
+        and a rejected alignment leaves the filter with the bad prediction. So when the
+        alignment from the prediction is not acceptable, or the prediction disagrees with
+        the constant-velocity extrapolation of the corrected trajectory, the
+        constant-velocity start is tried too, then rotations of the prediction in steps of
+        ``recover_step`` out to +-``recover_angle``; the acceptable result with the most
+        correspondences (then the lowest RMSE) wins.
+        """
+        i = self.config.icp
+        pred = self.ekf.x
+        best = self._icp(pts, self._matcher, pose_to_matrix(pred))
+        if not i.recover:
+            return best
+        starts = []
+        cv = self._constant_velocity_pose(t)
+        if cv is not None:
+            d = compose(inverse(pred), cv)
+            if not self._acceptable(best) or math.hypot(d[0], d[1]) > 0.5 * i.max_distance or abs(d[2]) > i.recover_step:
+                starts.append(cv)
+        if not self._acceptable(best):
+            n = int(math.floor(i.recover_angle / i.recover_step + 1e-9))
+            for k in range(1, n + 1):
+                for sign in (1.0, -1.0):
+                    starts.append(compose(pred, np.array([0.0, 0.0, sign * k * i.recover_step])))
+        for start in starts:
+            r = self._icp(pts, self._matcher, pose_to_matrix(start))
+            if _better(r, best, self._acceptable):
+                best = r
+            self.stats.recovery_attempts += 1
+        return best
+
+    def _constant_velocity_pose(self, t: float) -> Optional[np.ndarray]:
+        """The last corrected pose moved on by the last corrected increment, scaled to t."""
+        if len(self._corrected) < 2:
+            return None
+        (t0, *a), (t1, *b) = self._corrected[-2], self._corrected[-1]
+        if t1 - t0 <= 1e-6 or t - t1 > 5.0 * (t1 - t0):
+            return None
+        d = compose(inverse(np.array(a)), np.array(b)) * ((t - t1) / (t1 - t0))
+        return compose(np.array(b), d)
 
     def _is_keyframe(self, pose: np.ndarray) -> bool:
         i = self.config.icp
         d = compose(inverse(self._keyframe_pose), pose)
         return math.hypot(d[0], d[1]) >= i.keyframe_distance or abs(d[2]) >= i.keyframe_angle
+
+
+def _better(r: IcpResult, best: IcpResult, acceptable) -> bool:
+    """Whether alignment r beats best: acceptable first, then more correspondences, then lower RMSE."""
+    ra, ba = acceptable(r), acceptable(best)
+    if ra != ba:
+        return ra
+    if r.correspondences != best.correspondences:
+        return r.correspondences > best.correspondences
+    return r.rmse < best.rmse
 
 
 def _pose_of(T: np.ndarray) -> np.ndarray:
