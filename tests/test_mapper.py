@@ -140,3 +140,60 @@ def test_large_maps_keep_one_cell_walls_when_drawn():
     assert max(q.shape) <= 800 and q.max() == pytest.approx(0.9) and q.min() == pytest.approx(0.2)
     small = np.random.default_rng(0).random((100, 100))
     assert _pooled(small) is small
+
+
+def _stalled_odometry_run(recover: bool):
+    """A robot driving an arc through a synthetic room, scan-level input: the odometry
+    under-turns by 15 % and freezes for ten scans, then delivers the whole increment
+    (0.8 m and 38 degrees) at once, as the MIT CSAIL log's does."""
+    import dataclasses
+    import math
+
+    from lidarmap.se2 import compose, inverse
+    from lidarmap.synthetic import room_segments, scan
+
+    rng = np.random.default_rng(3)
+    segs = room_segments(4.0)
+    cfg = MapperConfig.preset("default")
+    cfg.icp = dataclasses.replace(cfg.icp, recover=recover)
+    truth = [np.array([-1.5, -0.5, 0.0])]
+    for _ in range(79):
+        truth.append(compose(truth[-1], np.array([0.08, 0.0, math.radians(4.5)])))
+    odo = [truth[0].copy()]
+    for k in range(1, len(truth)):
+        odo.append(compose(odo[-1], compose(inverse(truth[k - 1]), truth[k]) * np.array([1.0, 1.0, 0.85])))
+    for k in range(40, 50):
+        odo[k] = odo[39]
+    m = Mapper(cfg, start=truth[0])
+    for k, pose in enumerate(truth):
+        pts = scan(pose, n=360, noise=0.01, segments=segs, rng=rng)
+        m.add_scan(0.2 * k, np.hypot(pts[:, 0], pts[:, 1]), np.arctan2(pts[:, 1], pts[:, 0]), odometry=odo[k])
+    c, t = m.corrected[:, 1:], np.array(truth)
+    heading = np.degrees(np.abs(np.angle(np.exp(1j * (c[:, 2] - t[:, 2])))))
+    return np.hypot(*(c[:, :2] - t[:, :2]).T).max(), heading.max(), m.stats
+
+
+def test_recovers_from_an_odometry_stall_and_jump():
+    pos, heading, stats = _stalled_odometry_run(recover=True)
+    # Measured: 3 mm and 0.06 degrees; the jump is caught by one relocalisation.
+    assert pos < 0.01 and heading < 0.3
+    assert stats.relocalisations >= 1 and stats.rejected == 0
+    # Without the recovery the filter keeps the jump: 0.78 m and 38 degrees off.
+    pos, heading, _ = _stalled_odometry_run(recover=False)
+    assert pos > 0.3 and heading > 20
+
+
+def test_mit_csail_relation_error_beats_published_scan_matching():
+    """The README's MIT CSAIL figure for the default preset (Kummerle et al. 2009 relations;
+    published scan matching: 0.106 m)."""
+    from _shared_data import dataset
+
+    from lidarmap.evaluation import read_relations, relation_error
+
+    run = replay(dataset("mit-csail/mit-csail.clf.gz"))
+    rel = read_relations(dataset("mit-csail/mit-csail.relations"))
+    res = relation_error(run.mapper.corrected, rel)
+    assert res.matched == res.total == 1172
+    assert res.translation_mean_m < 0.10
+    short = res.translation_errors_m[np.abs(rel[:, 1] - rel[:, 0]) < 2.0]
+    assert len(short) == 1044 and short.mean() < 0.03

@@ -63,6 +63,7 @@ class MapperStats:
     gyro_updates: int = 0
     keyframes: int = 0
     recovery_attempts: int = 0
+    relocalisations: int = 0
     icp_iterations: List[int] = field(default_factory=list)
 
     def as_dict(self) -> Dict[str, float]:
@@ -71,7 +72,7 @@ class MapperStats:
             "revolutions": self.revolutions, "aligned": self.aligned, "rejected": self.rejected,
             "too_few_points": self.too_few_points, "predictions": self.predictions,
             "gyro_updates": self.gyro_updates, "keyframes": self.keyframes,
-            "recovery_attempts": self.recovery_attempts,
+            "recovery_attempts": self.recovery_attempts, "relocalisations": self.relocalisations,
             "icp_iterations_median": float(np.median(it)),
         }
 
@@ -447,8 +448,11 @@ class Mapper:
                              tolerance=i.tolerance, method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
 
     def _acceptable(self, r: IcpResult) -> bool:
+        """Fitness and RMSE decide, not ``converged``: point-to-line against a dense local
+        map can keep trading a few correspondences at sub-millimetre steps until
+        max_iterations, at a perfectly good pose."""
         i = self.config.icp
-        return bool(r.converged and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse)
+        return bool(r.correspondences > 0 and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse)
 
     def _trust(self, r: IcpResult) -> bool:
         ok = self._acceptable(r)
@@ -497,9 +501,20 @@ class Mapper:
         """ICP against the local map of recent keyframes, from the EKF's prediction."""
         trusted = False
         if self._matcher is not None:
-            r = self._match_local_map(pts, t)
+            r, recovered = self._match_local_map(pts, t)
             if self._trust(r):
-                self._update(_pose_of(r.matrix), self._observation_noise(r), t)
+                z, R = _pose_of(r.matrix), self._observation_noise(r)
+                d = compose(inverse(self.ekf.x), z)
+                if recovered and (math.hypot(d[0], d[1]) > self.config.icp.max_distance
+                                  or abs(d[2]) > self.config.icp.recover_step):
+                    # A start other than the prediction won and the scan fits the map far
+                    # outside the gate around the prediction: the prediction was wrong (an
+                    # odometry jump), and a Kalman update would average the two. The filter
+                    # restarts from the alignment instead.
+                    self.ekf.reset(z, R)
+                    self.stats.relocalisations += 1
+                else:
+                    self._update(z, R, t)
                 trusted = True
         pose = self.ekf.x
         if self._keyframe_pose is None or self._is_keyframe(pose):
@@ -510,7 +525,7 @@ class Mapper:
             self.stats.keyframes += 1
         return trusted
 
-    def _match_local_map(self, pts: np.ndarray, t: float) -> IcpResult:
+    def _match_local_map(self, pts: np.ndarray, t: float) -> tuple:
         """Align to the local map from the EKF's prediction; with ``icp.recover``, also from
         other starts when that prediction is doubtful.
 
@@ -522,17 +537,22 @@ class Mapper:
         constant-velocity start is tried too, then rotations of the prediction in steps of
         ``recover_step`` out to +-``recover_angle``; the acceptable result with the most
         correspondences (then the lowest RMSE) wins.
+
+        Returns (result, whether a start other than the prediction won).
         """
         i = self.config.icp
         pred = self.ekf.x
         best = self._icp(pts, self._matcher, pose_to_matrix(pred))
+        recovered = False
         if not i.recover:
-            return best
+            return best, recovered
         starts = []
         cv = self._constant_velocity_pose(t)
         if cv is not None:
-            d = compose(inverse(pred), cv)
-            if not self._acceptable(best) or math.hypot(d[0], d[1]) > 0.5 * i.max_distance or abs(d[2]) > i.recover_step:
+            # Starting from the extrapolation can only change the answer when the first
+            # alignment ended away from it.
+            d = compose(inverse(_pose_of(best.matrix)), cv)
+            if not self._acceptable(best) or math.hypot(d[0], d[1]) > 0.1 * i.max_distance or abs(d[2]) > 0.01:
                 starts.append(cv)
         if not self._acceptable(best):
             n = int(math.floor(i.recover_angle / i.recover_step + 1e-9))
@@ -542,9 +562,9 @@ class Mapper:
         for start in starts:
             r = self._icp(pts, self._matcher, pose_to_matrix(start))
             if _better(r, best, self._acceptable):
-                best = r
+                best, recovered = r, True
             self.stats.recovery_attempts += 1
-        return best
+        return best, recovered
 
     def _constant_velocity_pose(self, t: float) -> Optional[np.ndarray]:
         """The last corrected pose moved on by the last corrected increment, scaled to t."""
