@@ -197,3 +197,31 @@ def test_mit_csail_relation_error_beats_published_scan_matching():
     assert res.translation_mean_m < 0.10
     short = res.translation_errors_m[np.abs(rel[:, 1] - rel[:, 0]) < 2.0]
     assert len(short) == 1044 and short.mean() < 0.03
+
+
+def test_drawn_map_shows_a_one_cell_wall_at_the_figures_resolution():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lidarmap import OccupancyGrid
+    from lidarmap.plots import plot_map
+
+    g = OccupancyGrid(80.0, 0.05)  # 1600 x 1600 cells into an axes about 400 px wide
+    wall = np.column_stack([np.linspace(-30, 30, 3000), np.full(3000, 10.0)])
+    for _ in range(3):
+        g.insert((0.0, 0.0, 0.0), wall)
+    fig = plot_map(g, colorbar=False)
+    ax = fig.axes[0]
+    shown = ax.images[0].get_array()
+    assert shown.shape[1] <= ax.get_window_extent().width and shown.shape[0] <= ax.get_window_extent().height
+    fig.canvas.draw()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(int)
+    # Pixel rows of the axes at y = 10 m: the wall must be drawn dark along most of x = -30..30 m.
+    inv = ax.transData.transform
+    (x0, yw), (x1, _) = inv((-25.0, 10.0)), inv((25.0, 10.0))
+    h = rgb.shape[0]
+    band = rgb[h - int(round(yw)) - 2:h - int(round(yw)) + 3, int(x0):int(x1)].sum(axis=2).min(axis=0)
+    plt.close(fig)
+    assert np.mean(band < 200) > 0.9  # dark (sum of RGB < 200 of 765) in > 90 % of the columns

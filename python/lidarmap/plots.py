@@ -25,7 +25,10 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
         fig, ax = plt.subplots(figsize=(6.4, 5.6))
     else:
         fig = ax.figure
-    im = ax.imshow(_pooled(grid.probability()), cmap="gray_r", origin="lower", extent=grid.extent, vmin=0.0,
+    # One image pixel per screen pixel at most (the axes' size at the figure's dpi; saving
+    # at a higher dpi only enlarges them), so that matplotlib's resampling drops no wall.
+    bbox = ax.get_window_extent()
+    im = ax.imshow(_pooled(grid.probability(), max(int(bbox.width), 1), max(int(bbox.height), 1)), cmap="gray_r", origin="lower", extent=grid.extent, vmin=0.0,
                    vmax=1.0, interpolation="nearest")
     if colorbar:
         fig.colorbar(im, ax=ax, label="occupancy probability", fraction=0.046, pad=0.04)
@@ -38,11 +41,11 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
     return fig
 
 
-def _pooled(p: np.ndarray, max_pixels: int = 800) -> np.ndarray:
-    """A large map shrunk for display by blocks: a block shows its highest probability when
-    it holds an occupied cell, else its lowest, so that one-cell walls stay visible (plain
-    resampling averages them away)."""
-    k = int(np.ceil(max(p.shape) / max_pixels))
+def _pooled(p: np.ndarray, width: int = 800, height: int = 800) -> np.ndarray:
+    """A large map shrunk for display by blocks to at most ``width`` x ``height`` pixels: a
+    block shows its highest probability when it holds an occupied cell, else its lowest, so
+    that one-cell walls stay visible (plain resampling averages them away)."""
+    k = int(np.ceil(max(p.shape[1] / width, p.shape[0] / height)))
     if k <= 1:
         return p
     rows, cols = (p.shape[0] // k) * k, (p.shape[1] // k) * k
