@@ -225,3 +225,26 @@ def test_drawn_map_shows_a_one_cell_wall_at_the_figures_resolution():
     band = rgb[h - int(round(yw)) - 2:h - int(round(yw)) + 3, int(x0):int(x1)].sum(axis=2).min(axis=0)
     plt.close(fig)
     assert np.mean(band < 200) > 0.9  # dark (sum of RGB < 200 of 765) in > 90 % of the columns
+
+
+def test_growable_maps_are_drawn_cropped_to_what_was_observed():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lidarmap import OccupancyGrid
+    from lidarmap.plots import plot_map
+
+    g = OccupancyGrid(4.0, 0.05, growable=True)
+    g.insert((0.0, 0.0, 0.0), np.array([[10.0, 3.0], [12.0, -2.0]]))  # grows the grid to x = 12 m
+    fig = plot_map(g)
+    x0, x1, y0, y1 = fig.axes[0].images[0].get_extent()
+    plt.close(fig)
+    # Observed: x 0..12.05 m (the ray from the origin, the hits), y -2..3.05 m; 1 m margin.
+    assert (x0, x1, y0, y1) == pytest.approx((-1.0, 12.05, -2.0, 4.0))
+    fixed = OccupancyGrid(4.0, 0.05)
+    fixed.insert((0.0, 0.0, 0.0), np.array([[0.5, 0.0]]))
+    fig = plot_map(fixed)
+    assert tuple(fig.axes[0].images[0].get_extent()) == pytest.approx(fixed.extent)  # the thesis's whole 4 m grid
+    plt.close(fig)

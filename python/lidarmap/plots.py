@@ -28,7 +28,8 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
     # One image pixel per screen pixel at most (the axes' size at the figure's dpi; saving
     # at a higher dpi only enlarges them), so that matplotlib's resampling drops no wall.
     bbox = ax.get_window_extent()
-    im = ax.imshow(_pooled(grid.probability(), max(int(bbox.width), 1), max(int(bbox.height), 1)), cmap="gray_r", origin="lower", extent=grid.extent, vmin=0.0,
+    prob, extent = _observed(grid)
+    im = ax.imshow(_pooled(prob, max(int(bbox.width), 1), max(int(bbox.height), 1)), cmap="gray_r", origin="lower", extent=extent, vmin=0.0,
                    vmax=1.0, interpolation="nearest")
     if colorbar:
         fig.colorbar(im, ax=ax, label="occupancy probability", fraction=0.046, pad=0.04)
@@ -39,6 +40,25 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
     if title:
         ax.set_title(title)
     return fig
+
+
+def _observed(grid, margin: float = 1.0):
+    """The probability image and its extent (m): a growable grid cropped to the cells it has
+    observed plus ``margin`` m (its long rays grow it far beyond the mapped area); a fixed
+    grid whole, as the thesis drew it."""
+    p = grid.probability()
+    if not getattr(grid, "growable", False):
+        return p, grid.extent
+    seen = np.asarray(grid.log_odds) != 0.0
+    rows, cols = np.nonzero(seen.any(axis=1))[0], np.nonzero(seen.any(axis=0))[0]
+    if len(rows) == 0:
+        return p, grid.extent
+    m = int(np.ceil(margin / grid.resolution))
+    i0, i1 = max(rows[0] - m, 0), min(rows[-1] + m + 1, p.shape[0])
+    j0, j1 = max(cols[0] - m, 0), min(cols[-1] + m + 1, p.shape[1])
+    x0, y0 = grid.origin
+    c = grid.resolution
+    return p[i0:i1, j0:j1], (x0 + j0 * c, x0 + j1 * c, y0 + i0 * c, y0 + i1 * c)
 
 
 def _pooled(p: np.ndarray, width: int = 800, height: int = 800) -> np.ndarray:
