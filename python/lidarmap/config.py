@@ -75,9 +75,11 @@ class IcpConfig:
     voxel : the local map keeps one point per voxel of this side, m.
     recover : when the alignment from the prediction is not acceptable, or the prediction
         disagrees with the constant-velocity extrapolation of the corrected trajectory
-        (odometry stalls, slips and jumps), also align from that extrapolation and from
-        the prediction rotated in steps of ``recover_step`` out to +-``recover_angle``
-        (rad); the best acceptable result wins.
+        (odometry stalls, slips and jumps), also align from that extrapolation, and, when
+        the first alignment is not acceptable, from the prediction rotated in steps of
+        ``recover_step`` out to +-``recover_angle`` (rad); the best acceptable result wins,
+        and a winner far outside the gate restarts the filter from it (see
+        :meth:`lidarmap.Mapper`).
     """
 
     mode: str = "scan_to_map"

@@ -532,11 +532,12 @@ class Mapper:
         Odometry stalls, slips and jumps (a wheel off the floor, a log's frozen odometry
         followed by its whole increment at once) put the prediction out of the gate's reach,
         and a rejected alignment leaves the filter with the bad prediction. So when the
-        alignment from the prediction is not acceptable, or the prediction disagrees with
-        the constant-velocity extrapolation of the corrected trajectory, the
-        constant-velocity start is tried too, then rotations of the prediction in steps of
-        ``recover_step`` out to +-``recover_angle``; the acceptable result with the most
-        correspondences (then the lowest RMSE) wins.
+        alignment from the prediction is not acceptable, or the prediction lies more than
+        half a gate or ``recover_step`` from the constant-velocity extrapolation of the
+        corrected trajectory, that extrapolation is tried as a start too; when the
+        alignment from the prediction is not acceptable, so are rotations of the
+        prediction in steps of ``recover_step`` out to +-``recover_angle``. The acceptable
+        result with the most correspondences (then the lowest RMSE) wins.
 
         Returns (result, whether a start other than the prediction won).
         """
@@ -549,10 +550,8 @@ class Mapper:
         starts = []
         cv = self._constant_velocity_pose(t)
         if cv is not None:
-            # Starting from the extrapolation can only change the answer when the first
-            # alignment ended away from it.
-            d = compose(inverse(_pose_of(best.matrix)), cv)
-            if not self._acceptable(best) or math.hypot(d[0], d[1]) > 0.1 * i.max_distance or abs(d[2]) > 0.01:
+            d = compose(inverse(pred), cv)
+            if not self._acceptable(best) or math.hypot(d[0], d[1]) > 0.5 * i.max_distance or abs(d[2]) > i.recover_step:
                 starts.append(cv)
         if not self._acceptable(best):
             n = int(math.floor(i.recover_angle / i.recover_step + 1e-9))
