@@ -164,3 +164,19 @@ def test_se2_helpers():
                                             min_range=0.12, max_range=10.0, return_index=True)
     np.testing.assert_array_equal(kept, [0, 4])
     np.testing.assert_allclose(pts, [[1.0, 0.0], [0.0, 2.0]], atol=1e-15)
+
+
+def test_voxel_downsample_against_numpy_and_bad_input():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-5, 5, (3000, 2))
+    got = lidarmap.voxel_downsample(pts, 0.3)
+    keys = np.floor(pts / 0.3)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    np.testing.assert_array_equal(got, pts[np.sort(first)])  # the first point of each voxel, in order
+    assert lidarmap.voxel_downsample(np.zeros((0, 2)), 0.1).shape == (0, 2)
+    with pytest.raises(ValueError, match="size must be a positive"):
+        lidarmap.voxel_downsample(pts, 0.0)
+    with pytest.raises(ValueError, match="points"):
+        lidarmap.voxel_downsample(np.array([[0.0, np.nan]]), 0.1)
+    with pytest.raises(ValueError, match=r"points must have shape \(N, 2\)"):
+        lidarmap.voxel_downsample(np.zeros((4, 3)), 0.1)

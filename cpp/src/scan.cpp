@@ -1,7 +1,9 @@
 #include "lidarmap/scan.hpp"
 
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
+#include <unordered_set>
 
 namespace lidarmap {
 
@@ -39,6 +41,26 @@ std::vector<std::size_t> revolution_starts(const VectorRef& angles, double min_d
     have_prev = true;
   }
   return starts;
+}
+
+Points2 voxel_downsample(const PointsRef& points, double size) {
+  if (!(size > 0.0) || !std::isfinite(size)) throw std::invalid_argument("size must be a positive number of metres");
+  std::unordered_set<std::uint64_t> seen;
+  seen.reserve(static_cast<std::size_t>(points.rows()) * 2);
+  std::vector<Eigen::Index> keep;
+  keep.reserve(static_cast<std::size_t>(points.rows()));
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    const double x = points(i, 0), y = points(i, 1);
+    if (!std::isfinite(x) || !std::isfinite(y)) throw std::invalid_argument("points must be finite");
+    const double fx = std::floor(x / size), fy = std::floor(y / size);
+    if (std::abs(fx) > 2e9 || std::abs(fy) > 2e9) throw std::invalid_argument("points too far from the origin for this voxel size");
+    const auto kx = static_cast<std::uint32_t>(static_cast<std::int32_t>(fx));
+    const auto ky = static_cast<std::uint32_t>(static_cast<std::int32_t>(fy));
+    if (seen.insert((static_cast<std::uint64_t>(kx) << 32) | ky).second) keep.push_back(i);
+  }
+  Points2 out(static_cast<Eigen::Index>(keep.size()), 2);
+  for (std::size_t k = 0; k < keep.size(); ++k) out.row(static_cast<Eigen::Index>(k)) = points.row(keep[k]);
+  return out;
 }
 
 }  // namespace lidarmap

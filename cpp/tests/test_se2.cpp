@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 #include <random>
 
 #include "lidarmap/scan.hpp"
@@ -73,4 +74,30 @@ TEST(Scan, RevolutionStarts) {
   Eigen::VectorXd b(7);
   b << 0.3, 0.1, 6.2, 4.0, 2.0, 0.05, 6.1;
   EXPECT_EQ(revolution_starts(b), (std::vector<std::size_t>{2, 6}));
+}
+
+// Against a brute-force reference: a point is kept iff no earlier point shares its voxel.
+TEST(Scan, VoxelDownsampleKeepsTheFirstPointOfEachVoxel) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  Points2 p(2000, 2);
+  for (Eigen::Index i = 0; i < p.rows(); ++i) p.row(i) << u(rng), u(rng);
+  p.row(7) << 0.0, -0.0;  // voxel boundaries and negative coordinates
+  p.row(8) << -1e-12, 0.0;
+  const double size = 0.25;
+  const Points2 got = voxel_downsample(p, size);
+  std::vector<Eigen::Index> want;
+  for (Eigen::Index i = 0; i < p.rows(); ++i) {
+    bool first = true;
+    for (Eigen::Index j = 0; j < i && first; ++j)
+      first = !(std::floor(p(j, 0) / size) == std::floor(p(i, 0) / size) &&
+                std::floor(p(j, 1) / size) == std::floor(p(i, 1) / size));
+    if (first) want.push_back(i);
+  }
+  ASSERT_EQ(got.rows(), static_cast<Eigen::Index>(want.size()));
+  for (std::size_t k = 0; k < want.size(); ++k) EXPECT_EQ(got.row(static_cast<Eigen::Index>(k)), p.row(want[k]));
+  EXPECT_EQ(voxel_downsample(Points2(0, 2), size).rows(), 0);
+  EXPECT_THROW(voxel_downsample(p, 0.0), std::invalid_argument);
+  p(3, 1) = std::nan("");
+  EXPECT_THROW(voxel_downsample(p, size), std::invalid_argument);
 }

@@ -35,6 +35,14 @@ void define_geometry(py::module_& m) {
         return py::array_t<std::size_t>(static_cast<py::ssize_t>(s.size()), s.data());
       },
       py::arg("angles").noconvert(), py::arg("min_drop"), "Indices where a new revolution starts.");
+  m.def(
+      "voxel_downsample",
+      [](PointsIn points, double size) {
+        py::gil_scoped_release release;
+        return voxel_downsample(points, size);
+      },
+      py::arg("points").noconvert(), py::arg("size"),
+      "The first point of each square voxel of side size (m), in input order.");
 }
 
 }  // namespace lidarmap_py

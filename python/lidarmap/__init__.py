@@ -11,6 +11,7 @@ from .se2 import (
     polar_to_cartesian,
     pose_to_matrix,
     transform_points,
+    voxel_downsample,
     wrap_angle,
 )
 from .icp import IcpMatcher, IcpResult, icp
@@ -64,6 +65,7 @@ __all__ = [
     "read_log",
     "sim",
     "transform_points",
+    "voxel_downsample",
     "tuning",
     "wrap_angle",
     "write_log",

@@ -521,7 +521,7 @@ class Mapper:
             world = _core.transform_points(pose_to_matrix(pose), np.ascontiguousarray(pts))
             self._keyframes.append(world)
             self._keyframe_pose = pose
-            self._matcher = IcpMatcher(_voxel(np.concatenate(list(self._keyframes)), self.config.icp.voxel))
+            self._matcher = IcpMatcher(_core.voxel_downsample(np.concatenate(list(self._keyframes)), self.config.icp.voxel))
             self.stats.keyframes += 1
         return trusted
 
@@ -597,15 +597,6 @@ def _pose_of(T: np.ndarray) -> np.ndarray:
 
 def _slice(s: LidarSamples, a: int, b: int) -> LidarSamples:
     return LidarSamples(t=s.t[a:b], angle=s.angle[a:b], range=s.range[a:b], quality=s.quality[a:b])
-
-
-def _voxel(points: np.ndarray, size: float) -> np.ndarray:
-    """One point (the first) per square voxel of side ``size`` m."""
-    if len(points) == 0:
-        return points
-    keys = np.floor(points / size).astype(np.int64)
-    _, first = np.unique((keys[:, 0] << 32) + (keys[:, 1] & 0xFFFFFFFF), return_index=True)
-    return np.ascontiguousarray(points[np.sort(first)])
 
 
 def _has_display() -> bool:

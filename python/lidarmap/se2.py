@@ -14,6 +14,7 @@ __all__ = [
     "inverse",
     "matrix_to_pose",
     "polar_to_cartesian",
+    "voxel_downsample",
     "pose_to_matrix",
     "transform_points",
     "wrap_angle",
@@ -84,3 +85,12 @@ def polar_to_cartesian(ranges, angles, *, min_range: float = 0.0, max_range: flo
         raise ValueError(f"need 0 <= min_range < max_range, got min_range={min_range}, max_range={max_range}")
     pts, kept = _core.polar_to_cartesian(r, a, float(min_range), float(max_range))
     return (pts, kept.astype(np.intp)) if return_index else pts
+
+
+def voxel_downsample(points, size: float) -> np.ndarray:
+    """One point per square voxel of side ``size`` m: the first of each voxel (cell
+    (floor(x / size), floor(y / size))), in input order. ``points``: (N, 2) m, finite."""
+    s = float(size)
+    if not (s > 0.0) or not np.isfinite(s):
+        raise ValueError(f"size must be a positive, finite voxel side (m), got {size}")
+    return _core.voxel_downsample(as_points(points, "points"), s)

@@ -20,4 +20,9 @@ Points2 polar_to_cartesian(const VectorRef& ranges, const VectorRef& angles, dou
 /// Index 0 is not reported.
 std::vector<std::size_t> revolution_starts(const VectorRef& angles, double min_drop = M_PI);
 
+/// One point per square voxel of side `size` m (voxel (floor(x / size), floor(y / size))):
+/// the first point of each voxel, in input order, as a local map keeps it. Throws
+/// std::invalid_argument for a non-positive size or non-finite points.
+Points2 voxel_downsample(const PointsRef& points, double size);
+
 }  // namespace lidarmap
