@@ -3,7 +3,6 @@
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
-#include <unordered_set>
 
 namespace lidarmap {
 
@@ -45,10 +44,15 @@ std::vector<std::size_t> revolution_starts(const VectorRef& angles, double min_d
 
 Points2 voxel_downsample(const PointsRef& points, double size) {
   if (!(size > 0.0) || !std::isfinite(size)) throw std::invalid_argument("size must be a positive number of metres");
-  std::unordered_set<std::uint64_t> seen;
-  seen.reserve(static_cast<std::size_t>(points.rows()) * 2);
+  const auto n = static_cast<std::size_t>(points.rows());
+  // Open addressing with linear probing over a power-of-two table at most half full: one
+  // allocation, no per-node cost (std::unordered_set was ten times slower here).
+  std::size_t cap = 16;
+  while (cap < 2 * n) cap <<= 1;
+  std::vector<std::uint64_t> table(cap);
+  std::vector<std::uint8_t> used(cap, 0);  // every key value is possible, so no sentinel key
   std::vector<Eigen::Index> keep;
-  keep.reserve(static_cast<std::size_t>(points.rows()));
+  keep.reserve(n);
   for (Eigen::Index i = 0; i < points.rows(); ++i) {
     const double x = points(i, 0), y = points(i, 1);
     if (!std::isfinite(x) || !std::isfinite(y)) throw std::invalid_argument("points must be finite");
@@ -56,7 +60,14 @@ Points2 voxel_downsample(const PointsRef& points, double size) {
     if (std::abs(fx) > 2e9 || std::abs(fy) > 2e9) throw std::invalid_argument("points too far from the origin for this voxel size");
     const auto kx = static_cast<std::uint32_t>(static_cast<std::int32_t>(fx));
     const auto ky = static_cast<std::uint32_t>(static_cast<std::int32_t>(fy));
-    if (seen.insert((static_cast<std::uint64_t>(kx) << 32) | ky).second) keep.push_back(i);
+    const std::uint64_t key = (static_cast<std::uint64_t>(kx) << 32) | ky;
+    std::size_t h = static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ull) >> 20) & (cap - 1);
+    while (used[h] && table[h] != key) h = (h + 1) & (cap - 1);
+    if (!used[h]) {
+      used[h] = 1;
+      table[h] = key;
+      keep.push_back(i);
+    }
   }
   Points2 out(static_cast<Eigen::Index>(keep.size()), 2);
   for (std::size_t k = 0; k < keep.size(); ++k) out.row(static_cast<Eigen::Index>(k)) = points.row(keep[k]);
