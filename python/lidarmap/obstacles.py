@@ -3,8 +3,17 @@
 The thesis measured, on the occupancy grid, the distance from the sensor to the middle of
 each styrofoam board and compared it with the distance measured by hand (SPEC.md
 section 4). :func:`map_obstacle_distances` does that measurement on a
-:class:`~lidarmap.OccupancyGrid`: the board is located on the map as the centroid of the
-occupied cells near it, and its distance is taken from there to the sensor.
+:class:`~lidarmap.OccupancyGrid`: the board's face is located on the map as the near edge,
+seen from the sensor, of the occupied cells near it (:func:`face_cells`), and its distance
+is taken from the middle of that edge to the sensor.
+
+Why the near edge: a ray stops at the face, so the cells behind a face are never crossed
+by a ray and every reading that the range noise carries past the face leaves a cell there
+occupied for good, while the cells in front are also crossed by the rays that reach
+further and stay free unless hit more often than crossed. The occupied band of a thin
+board therefore grows behind its face with the number of readings (2-3 cells of 20 mm
+behind a board at 0.4 m after a few seconds), and the centroid of the band lies behind the
+face by about half its depth; its near edge does not move.
 
 The true geometry only tells *which* cells belong to which board -- as a person pointing at
 a board on the screen would -- it never enters the distance itself: a map drawn in the
@@ -27,7 +36,7 @@ import numpy as np
 
 from ._validate import as_vector
 
-__all__ = ["map_obstacle_distances", "occupied_centroid"]
+__all__ = ["face_cells", "map_obstacle_distances"]
 
 
 def _point(value, name: str) -> np.ndarray:
@@ -37,14 +46,9 @@ def _point(value, name: str) -> np.ndarray:
     return p
 
 
-def occupied_centroid(grid, centre, window: float = 0.15, threshold: float = 0.5) -> Optional[np.ndarray]:
-    """Centroid (x m, y m) of the centres of the cells with occupancy probability above
-    ``threshold`` whose centre lies within ``window`` m of ``centre`` (x m, y m); None when
-    there is no such cell."""
-    c = _point(centre, "centre")
-    w = _window(window)
-    if not (0.0 <= float(threshold) < 1.0):
-        raise ValueError(f"threshold must be a probability in [0, 1), got {threshold}")
+def _occupied_cells(grid, c: np.ndarray, w: float, threshold: float) -> np.ndarray:
+    """(N, 2) centres (m) of the cells with probability above ``threshold`` whose centre
+    lies within ``w`` m of ``c``."""
     res = grid.resolution
     x0, y0 = grid.origin
     rows, cols = grid.shape
@@ -54,15 +58,45 @@ def occupied_centroid(grid, centre, window: float = 0.15, threshold: float = 0.5
     i0 = max(int(math.floor((c[1] - w - y0) / res)), 0)
     i1 = min(int(math.floor((c[1] + w - y0) / res)) + 1, rows)
     if j0 >= j1 or i0 >= i1:
-        return None
+        return np.empty((0, 2))
     p = grid.probability()[i0:i1, j0:j1]
     ii, jj = np.nonzero(p > threshold)
-    xs = x0 + (jj + j0 + 0.5) * res  # cell centres (eq. 32 inverted)
-    ys = y0 + (ii + i0 + 0.5) * res
-    near = np.hypot(xs - c[0], ys - c[1]) <= w
-    if not near.any():
+    xy = np.column_stack([x0 + (jj + j0 + 0.5) * res, y0 + (ii + i0 + 0.5) * res])  # cell centres (eq. 32 inverted)
+    return xy[np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) <= w]
+
+
+def face_cells(grid, centre, sensor_position, window: float = 0.15, threshold: float = 0.5) -> Optional[np.ndarray]:
+    """The cells of a board's face seen from ``sensor_position``: the near edge of the
+    occupied region around ``centre``.
+
+    The occupied cells (probability above ``threshold``) whose centre lies within ``window``
+    m of ``centre`` (x m, y m) are the board's. Its long axis is their principal axis and
+    its normal the perpendicular pointing to the sensor side; the cells are cut into
+    columns one cell wide across the axis, and each column's face cell is its occupied
+    cell nearest the sensor side.
+
+    Returns the (M, 2) centres (x m, y m) of the face cells, one per column, or None when no
+    occupied cell lies within the window.
+    """
+    c = _point(centre, "centre")
+    s = _point(sensor_position, "sensor_position")
+    w = _window(window)
+    if not (0.0 <= float(threshold) < 1.0):
+        raise ValueError(f"threshold must be a probability in [0, 1), got {threshold}")
+    cells = _occupied_cells(grid, c, w, float(threshold))
+    if len(cells) == 0:
         return None
-    return np.array([xs[near].mean(), ys[near].mean()])
+    mean = cells.mean(axis=0)
+    _, vectors = np.linalg.eigh(np.cov((cells - mean).T) if len(cells) > 1 else np.eye(2))
+    normal, axis = vectors[:, 0], vectors[:, 1]  # eigenvalues ascending: the axis has the larger spread
+    if normal @ (s - mean) < 0:
+        normal = -normal
+    along, across = (cells - mean) @ axis, (cells - mean) @ normal
+    column = np.round((along - along.min()) / grid.resolution).astype(np.int64)
+    order = np.lexsort((-across, column))  # by column, the sensor side first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = column[order][1:] != column[order][:-1]
+    return cells[order[first]]
 
 
 def map_obstacle_distances(grid, sensor_position, midpoints: Mapping[str, object], window: float = 0.15,
@@ -84,16 +118,16 @@ def map_obstacle_distances(grid, sensor_position, midpoints: Mapping[str, object
 
     Returns
     -------
-    {name: distance in m from ``sensor_position`` to the centroid of the obstacle's occupied
-    cells, or None when no occupied cell lies within the window}.
+    {name: distance in m from ``sensor_position`` to the mean of the obstacle's face cells
+    (:func:`face_cells`), or None when no occupied cell lies within the window}.
     """
     s = _point(sensor_position, "sensor_position")
     if not isinstance(midpoints, Mapping):
         raise TypeError(f"midpoints must be a mapping {{name: (x, y)}}, got {type(midpoints).__name__}")
     out: Dict[str, Optional[float]] = {}
     for name, mid in midpoints.items():
-        centroid = occupied_centroid(grid, _point(mid, f"midpoints[{name!r}]"), window, threshold)
-        out[str(name)] = None if centroid is None else float(np.hypot(*(centroid - s)))
+        face = face_cells(grid, _point(mid, f"midpoints[{name!r}]"), s, window, threshold)
+        out[str(name)] = None if face is None else float(np.hypot(*(face.mean(axis=0) - s)))
     return out
 
 
