@@ -130,11 +130,10 @@ class EkfConfig:
 class GridConfig:
     """The occupancy grid (see :class:`lidarmap.OccupancyGrid`).
 
-    The default preset's 20 mm cells halve the thesis's 40 mm quantisation of obstacle
-    distances, and its hits weigh four times a pass (p_occ 0.7: +0.85, p_free 0.45: -0.20),
-    as mapping systems do (Cartographer: 0.55 / 0.49): with the thesis's symmetric 0.6 / 0.4
-    a wall seen at a grazing angle by slightly misregistered scans is erased by the rays
-    that pass through it."""
+    Algorithm 1 adds log(p_occ / p_free) to a hit cell and log(p_free / p_occ) to every cell
+    a ray passes, so only the ratio p_occ / p_free matters: the thesis's 0.6 / 0.4 gives
+    steps of +-0.41, the default preset's 0.7 / 0.45 steps of +-0.44. The default's 20 mm
+    cells halve the thesis's 40 mm quantisation of obstacle distances."""
 
     size: float = 4.0
     resolution: float = 0.02
