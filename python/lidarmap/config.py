@@ -69,6 +69,9 @@ class IcpConfig:
     method, max_distance (m), max_iterations, tolerance, kernel, kernel_scale (m):
         as :func:`lidarmap.icp`.
     min_fitness, max_rmse (m) : an alignment worse than these is not given to the filter.
+    max_shift (m), max_turn (rad) : nor is one (scan to map) that moved the scan farther than
+        this from where the alignment started: it slid along a direction the geometry
+        leaves free.
     keyframe_distance (m), keyframe_angle (rad) : a revolution becomes a keyframe of the
         local map after the robot moved this far or turned this much.
     local_map_keyframes : keyframes kept in the local map.
@@ -77,9 +80,9 @@ class IcpConfig:
         disagrees with the constant-velocity extrapolation of the corrected trajectory
         (odometry stalls, slips and jumps), also align from that extrapolation, and, when
         the first alignment is not acceptable, from the prediction rotated in steps of
-        ``recover_step`` out to +-``recover_angle`` (rad); the best acceptable result wins,
-        and a winner far outside the gate restarts the filter from it (see
-        :meth:`lidarmap.Mapper`).
+        ``recover_step`` out to +-``recover_angle`` (rad). Another start's result replaces
+        the prediction's when that is not acceptable or when it has ``recover_margin``
+        more fitness; a winner far outside the gate restarts the filter from it.
     """
 
     mode: str = "scan_to_map"
@@ -91,6 +94,8 @@ class IcpConfig:
     kernel_scale: float = 0.03
     min_fitness: float = 0.5
     max_rmse: float = 0.05
+    max_shift: float = 0.2
+    max_turn: float = 0.2
     keyframe_distance: float = 0.5
     keyframe_angle: float = 0.2
     local_map_keyframes: int = 30
@@ -98,6 +103,7 @@ class IcpConfig:
     recover: bool = True
     recover_angle: float = 0.6
     recover_step: float = 0.1
+    recover_margin: float = 0.0
 
 
 @dataclass
@@ -250,7 +256,7 @@ class MapperConfig:
         _check(i.mode in ("scan_to_map", "scan_to_scan"), "icp.mode", "'scan_to_map' or 'scan_to_scan'")
         _check(i.method in ("point_to_point", "point_to_line"), "icp.method", "'point_to_point' or 'point_to_line'")
         _check(i.kernel in ("none", "huber", "cauchy", "tukey"), "icp.kernel", "none, huber, cauchy or tukey")
-        for name in ("max_distance", "kernel_scale", "keyframe_distance", "keyframe_angle", "voxel"):
+        for name in ("max_distance", "kernel_scale", "keyframe_distance", "keyframe_angle", "voxel", "max_shift", "max_turn"):
             _check(float(getattr(i, name)) > 0, f"icp.{name}", "> 0")
         _check(int(i.max_iterations) >= 1, "icp.max_iterations", ">= 1")
         _check(0.0 <= i.min_fitness <= 1.0, "icp.min_fitness", "in [0, 1]")
@@ -258,6 +264,7 @@ class MapperConfig:
         _check(int(i.local_map_keyframes) >= 1, "icp.local_map_keyframes", ">= 1")
         _check(0.0 < i.recover_step <= math.pi and 0.0 <= i.recover_angle <= math.pi, "icp.recover_step/recover_angle",
                "0 < recover_step <= pi and 0 <= recover_angle <= pi (rad)")
+        _check(0.0 <= i.recover_margin < 1.0, "icp.recover_margin", "a fitness margin in [0, 1)")
         for name, nonneg in (("P0", False), ("Q", True), ("R", False), ("r_floor", True)):
             v = np.asarray(getattr(e, name), dtype=float)
             _check(v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),

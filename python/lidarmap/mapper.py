@@ -447,15 +447,23 @@ class Mapper:
         return matcher.align(source, init=init, max_distance=i.max_distance, max_iterations=i.max_iterations,
                              tolerance=i.tolerance, method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
 
-    def _acceptable(self, r: IcpResult) -> bool:
+    def _acceptable(self, r: IcpResult, start: Optional[np.ndarray] = None) -> bool:
         """Fitness and RMSE decide, not ``converged``: point-to-line against a dense local
         map can keep trading a few correspondences at sub-millimetre steps until
-        max_iterations, at a perfectly good pose."""
+        max_iterations, at a perfectly good pose. Given the ``start`` pose, an alignment
+        that moved farther than ``max_shift`` or ``max_turn`` from it is not acceptable
+        either: it slid along a direction the geometry leaves free (a corridor, a row of
+        boards), many gates away, where point-to-line costs nothing."""
         i = self.config.icp
-        return bool(r.correspondences > 0 and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse)
+        ok = r.correspondences > 0 and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse
+        if ok and start is not None:
+            d = compose(inverse(start), _pose_of(r.matrix))
+            ok = math.hypot(d[0], d[1]) <= i.max_shift and abs(d[2]) <= i.max_turn
+        return bool(ok)
 
-    def _trust(self, r: IcpResult) -> bool:
-        ok = self._acceptable(r)
+    def _trust(self, r: IcpResult, ok: Optional[bool] = None) -> bool:
+        """Count an alignment as trusted or rejected (``ok``: already judged)."""
+        ok = self._acceptable(r) if ok is None else ok
         self.stats.icp_iterations.append(r.iterations)
         if ok:
             self.stats.aligned += 1
@@ -501,8 +509,8 @@ class Mapper:
         """ICP against the local map of recent keyframes, from the EKF's prediction."""
         trusted = False
         if self._matcher is not None:
-            r, recovered = self._match_local_map(pts, t)
-            if self._trust(r):
+            r, ok, recovered = self._match_local_map(pts, t)
+            if self._trust(r, ok):
                 z, R = _pose_of(r.matrix), self._observation_noise(r)
                 d = compose(inverse(self.ekf.x), z)
                 if recovered and (math.hypot(d[0], d[1]) > self.config.icp.max_distance
@@ -536,34 +544,37 @@ class Mapper:
         half a gate or ``recover_step`` from the constant-velocity extrapolation of the
         corrected trajectory, that extrapolation is tried as a start too; when the
         alignment from the prediction is not acceptable, so are rotations of the
-        prediction in steps of ``recover_step`` out to +-``recover_angle``. The acceptable
-        result with the most correspondences (then the lowest RMSE) wins.
+        prediction in steps of ``recover_step`` out to +-``recover_angle``. An acceptable
+        result beats an unacceptable one; otherwise a later start wins only with
+        ``recover_margin`` more fitness (see :func:`_better`).
 
-        Returns (result, whether a start other than the prediction won).
+        Returns (result, whether it is acceptable, whether a start other than the
+        prediction won).
         """
         i = self.config.icp
         pred = self.ekf.x
         best = self._icp(pts, self._matcher, pose_to_matrix(pred))
-        recovered = False
+        best_ok, recovered = self._acceptable(best, pred), False
         if not i.recover:
-            return best, recovered
+            return best, best_ok, recovered
         starts = []
         cv = self._constant_velocity_pose(t)
         if cv is not None:
             d = compose(inverse(pred), cv)
-            if not self._acceptable(best) or math.hypot(d[0], d[1]) > 0.5 * i.max_distance or abs(d[2]) > i.recover_step:
+            if not best_ok or math.hypot(d[0], d[1]) > 0.5 * i.max_distance or abs(d[2]) > i.recover_step:
                 starts.append(cv)
-        if not self._acceptable(best):
+        if not best_ok:
             n = int(math.floor(i.recover_angle / i.recover_step + 1e-9))
             for k in range(1, n + 1):
                 for sign in (1.0, -1.0):
                     starts.append(compose(pred, np.array([0.0, 0.0, sign * k * i.recover_step])))
         for start in starts:
             r = self._icp(pts, self._matcher, pose_to_matrix(start))
-            if _better(r, best, self._acceptable):
-                best, recovered = r, True
+            ok = self._acceptable(r, start)
+            if _better(r, ok, best, best_ok, i.recover_margin):
+                best, best_ok, recovered = r, ok, True
             self.stats.recovery_attempts += 1
-        return best, recovered
+        return best, best_ok, recovered
 
     def _constant_velocity_pose(self, t: float) -> Optional[np.ndarray]:
         """The last corrected pose moved on by the last corrected increment, scaled to t."""
@@ -581,14 +592,15 @@ class Mapper:
         return math.hypot(d[0], d[1]) >= i.keyframe_distance or abs(d[2]) >= i.keyframe_angle
 
 
-def _better(r: IcpResult, best: IcpResult, acceptable) -> bool:
-    """Whether alignment r beats best: acceptable first, then more correspondences, then lower RMSE."""
-    ra, ba = acceptable(r), acceptable(best)
-    if ra != ba:
-        return ra
-    if r.correspondences != best.correspondences:
-        return r.correspondences > best.correspondences
-    return r.rmse < best.rmse
+def _better(r: IcpResult, r_ok: bool, best: IcpResult, best_ok: bool, margin: float) -> bool:
+    """Whether alignment r beats best, the result of an earlier start: an acceptable result
+    beats an unacceptable one; between two of a kind, r must explain ``margin`` more of the
+    scan (fitness). Near-ties keep the earlier start, the prediction first: where the
+    geometry leaves a direction weakly constrained (a corridor, a row of boards), a slid
+    alignment fits about as well and must not displace the prediction's."""
+    if r_ok != best_ok:
+        return r_ok
+    return r.fitness > best.fitness + margin
 
 
 def _pose_of(T: np.ndarray) -> np.ndarray:
