@@ -248,3 +248,16 @@ def test_growable_maps_are_drawn_cropped_to_what_was_observed():
     fig = plot_map(fixed)
     assert tuple(fig.axes[0].images[0].get_extent()) == pytest.approx(fixed.extent)  # the thesis's whole 4 m grid
     plt.close(fig)
+
+
+def test_mapper_pose_arithmetic_equals_the_public_se2_functions():
+    import lidarmap
+    from lidarmap.mapper import _between, _compose, _wrap
+
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        a, b = rng.uniform(-10, 10, 3), rng.uniform(-10, 10, 3)
+        np.testing.assert_allclose(_compose(a, b), lidarmap.compose(a, b), atol=1e-12)
+        np.testing.assert_allclose(_between(a, b), lidarmap.compose(lidarmap.inverse(a), b), atol=1e-12)
+    for x in (np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 0.0, 2 * np.pi, 7.0):
+        assert _wrap(x) == pytest.approx(lidarmap.wrap_angle(x), abs=1e-15)

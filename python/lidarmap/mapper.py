@@ -207,10 +207,10 @@ class Mapper:
         if odometry is not None:
             odo = as_pose(odometry, "odometry")
             if self._last_log_odometry is not None and self._t is not None:
-                delta = compose(inverse(self._last_log_odometry), odo)
+                delta = _between(self._last_log_odometry, odo)
                 dt = max(t - self._t, 1e-6)
                 self.ekf.predict_odometry(delta, dt)
-                self._dead_reckoning = compose(self._dead_reckoning, delta)
+                self._dead_reckoning = _compose(self._dead_reckoning, delta)
                 self.stats.predictions += 1
             self._last_log_odometry = odo
         self._t = t
@@ -404,7 +404,7 @@ class Mapper:
         t0 = self._revolution_start_t
         if t0 is None or t_end - t0 <= 1e-6 or len(pts) == 0:
             return pts
-        d = compose(inverse(self._revolution_start_pose), self._dead_reckoning)
+        d = _between(self._revolution_start_pose, self._dead_reckoning)
         T = t_end - t0
         v, w = math.hypot(d[0], d[1]) * math.copysign(1.0, d[0]) / T, d[2] / T
         if abs(v) < 1e-9 and abs(w) < 1e-9:
@@ -457,7 +457,7 @@ class Mapper:
         i = self.config.icp
         ok = r.correspondences > 0 and r.fitness >= i.min_fitness and r.rmse <= i.max_rmse
         if ok and start is not None:
-            d = compose(inverse(start), _pose_of(r.matrix))
+            d = _between(start, _pose_of(r.matrix))
             ok = math.hypot(d[0], d[1]) <= i.max_shift and abs(d[2]) <= i.max_turn
         return bool(ok)
 
@@ -512,7 +512,7 @@ class Mapper:
             r, ok, recovered = self._match_local_map(pts, t)
             if self._trust(r, ok):
                 z, R = _pose_of(r.matrix), self._observation_noise(r)
-                d = compose(inverse(self.ekf.x), z)
+                d = _between(self.ekf.x, z)
                 if recovered and (math.hypot(d[0], d[1]) > self.config.icp.max_distance
                                   or abs(d[2]) > self.config.icp.recover_step):
                     # A start other than the prediction won and the scan fits the map far
@@ -560,14 +560,14 @@ class Mapper:
         starts = []
         cv = self._constant_velocity_pose(t)
         if cv is not None:
-            d = compose(inverse(pred), cv)
+            d = _between(pred, cv)
             if not best_ok or math.hypot(d[0], d[1]) > 0.5 * i.max_distance or abs(d[2]) > i.recover_step:
                 starts.append(cv)
         if not best_ok:
             n = int(math.floor(i.recover_angle / i.recover_step + 1e-9))
             for k in range(1, n + 1):
                 for sign in (1.0, -1.0):
-                    starts.append(compose(pred, np.array([0.0, 0.0, sign * k * i.recover_step])))
+                    starts.append(_compose(pred, (0.0, 0.0, sign * k * i.recover_step)))
         for start in starts:
             r = self._icp(pts, self._matcher, pose_to_matrix(start))
             ok = self._acceptable(r, start)
@@ -583,12 +583,12 @@ class Mapper:
         (t0, *a), (t1, *b) = self._corrected[-2], self._corrected[-1]
         if t1 - t0 <= 1e-6 or t - t1 > 5.0 * (t1 - t0):
             return None
-        d = compose(inverse(np.array(a)), np.array(b)) * ((t - t1) / (t1 - t0))
-        return compose(np.array(b), d)
+        d = _between(a, b) * ((t - t1) / (t1 - t0))
+        return _compose(b, d)
 
     def _is_keyframe(self, pose: np.ndarray) -> bool:
         i = self.config.icp
-        d = compose(inverse(self._keyframe_pose), pose)
+        d = _between(self._keyframe_pose, pose)
         return math.hypot(d[0], d[1]) >= i.keyframe_distance or abs(d[2]) >= i.keyframe_angle
 
 
@@ -601,6 +601,25 @@ def _better(r: IcpResult, r_ok: bool, best: IcpResult, best_ok: bool, margin: fl
     if r_ok != best_ok:
         return r_ok
     return r.fitness > best.fitness + margin
+
+
+def _wrap(a: float) -> float:
+    r = math.fmod(a + math.pi, 2.0 * math.pi)
+    r = r + 2.0 * math.pi if r < 0.0 else r
+    return math.pi if r == 0.0 else r - math.pi  # (-pi, pi], as lidarmap.wrap_angle
+
+
+def _compose(a, b) -> np.ndarray:
+    """compose(a, b) for the mapper's own, already valid poses (no validation: per-scan cost)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])
+
+
+def _between(a, b) -> np.ndarray:
+    """compose(inverse(a), b): pose b in the frame of pose a."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
 
 
 def _pose_of(T: np.ndarray) -> np.ndarray:
