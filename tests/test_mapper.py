@@ -261,3 +261,36 @@ def test_mapper_pose_arithmetic_equals_the_public_se2_functions():
         np.testing.assert_allclose(_between(a, b), lidarmap.compose(lidarmap.inverse(a), b), atol=1e-12)
     for x in (np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 0.0, 2 * np.pi, 7.0):
         assert _wrap(x) == pytest.approx(lidarmap.wrap_angle(x), abs=1e-15)
+
+
+def test_deskew_turns_with_the_gyro_not_the_quantised_encoders():
+    """A revolution taken while turning in place at 2 rad/s: every sample moved into the
+    sensor frame at the revolution's end must land where the end pose sees it. The
+    encoders claim 0.3 rad over the revolution (one slot off); the gyro has the truth."""
+    from lidarmap.recording import GyroReadings
+    from lidarmap.synthetic import cast_rays, room_segments
+
+    segs = room_segments(2.0)
+    w, T, n = 2.0, 0.125, 400
+    t = np.linspace(0.0, T, n)
+    bearing = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    heading = w * t
+    r = cast_rays(segs, (0.0, 0.0), heading + bearing)
+    ok = np.isfinite(r)
+    t, bearing, r, heading = t[ok], bearing[ok], r[ok], heading[ok]
+    pts = np.column_stack([r * np.cos(bearing), r * np.sin(bearing)])  # each in its own sensor frame
+    m = Mapper()
+    m._revolution_start_t, m._revolution_start_pose = 0.0, np.zeros(3)
+    m._dead_reckoning = np.array([0.0, 0.0, 0.3])
+    m._take_gyro(GyroReadings(t=np.linspace(-0.1, 0.2, 31), rate=np.full(31, w), yaw=w * np.linspace(-0.1, 0.2, 31)))
+    out = m._deskew(pts, t, T)
+    # Where the end pose (heading w T) sees each world point.
+    world = np.column_stack([r * np.cos(heading + bearing), r * np.sin(heading + bearing)])
+    c, s = np.cos(-w * T), np.sin(-w * T)
+    want = world @ np.array([[c, s], [-s, c]])
+    np.testing.assert_allclose(out, want, atol=1e-9)
+    # With the encoders' turn rate the far points would be off by centimetres.
+    m._gyro_t, m._gyro_yaw = [], []
+    m._corrected = []
+    bad = m._deskew(pts, t, T)
+    assert np.abs(bad - want).max() > 0.05

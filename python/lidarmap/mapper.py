@@ -398,15 +398,39 @@ class Mapper:
         self._held_motion = (v, w) if self._have_encoders else None
         self.stats.predictions += 1
 
+    def _turn_rate(self, t0: float, t1: float) -> Optional[float]:
+        """The robot's turn rate over [t0, t1] (rad/s) from the gyro, else from the last
+        increment of the corrected trajectory; None when neither is known."""
+        a, b = self._gyro_yaw_at(t0), self._gyro_yaw_at(t1)
+        if a is not None and b is not None:
+            return (b - a) / (t1 - t0)
+        if len(self._corrected) >= 2:
+            (ta, *pa), (tb, *pb) = self._corrected[-2], self._corrected[-1]
+            if tb - ta > 1e-6:
+                return _wrap(pb[2] - pa[2]) / (tb - ta)
+        return None
+
+    def _gyro_yaw_at(self, t: float) -> Optional[float]:
+        """The gyro's unwrapped yaw (rad) at time t, None without a reading near t."""
+        h = self._gyro_heading(t)
+        if h is None:
+            return None
+        gt, gy = self._gyro_t[0], self._gyro_yaw[0]
+        return float(np.interp(t, gt, gy))
+
     def _deskew(self, pts: np.ndarray, times: np.ndarray, t_end: float) -> np.ndarray:
-        """Move each point into the sensor frame at t_end, assuming the constant velocity
-        of the dead-reckoned motion over the revolution."""
+        """Move each point into the sensor frame at t_end, assuming a constant velocity over
+        the revolution: the dead-reckoned speed, and the turn rate of the gyro (or of the
+        corrected trajectory's last increment). Wheel encoders resolve heading coarsely --
+        one LM393 slot of difference between the wheels is 0.08 rad -- so their turn rate
+        over one revolution would bend straight walls."""
         t0 = self._revolution_start_t
         if t0 is None or t_end - t0 <= 1e-6 or len(pts) == 0:
             return pts
         d = _between(self._revolution_start_pose, self._dead_reckoning)
         T = t_end - t0
-        v, w = math.hypot(d[0], d[1]) * math.copysign(1.0, d[0]) / T, d[2] / T
+        rate = self._turn_rate(t0, t_end)
+        v, w = math.hypot(d[0], d[1]) * math.copysign(1.0, d[0]) / T, d[2] / T if rate is None else rate
         if abs(v) < 1e-9 and abs(w) < 1e-9:
             return pts
         dt = times - t_end  # <= 0: how long before the end each sample was taken
