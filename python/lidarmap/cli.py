@@ -104,6 +104,9 @@ def cmd_replay(args) -> int:
     dur = run.info.get("duration_s", 0.0)
     wall = time.perf_counter() - t0
     print(f"log: {run.info.get('format')}, {dur:.1f} s of data mapped in {wall:.2f} s ({dur / max(wall, 1e-9):.0f}x real time)")
+    if run.mapper.loop_result is not None:
+        lr = run.mapper.loop_result
+        print(f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total")
     _finish(run, Path(args.out), Path(args.log).name, t0)
     _show(run, not args.no_window)
     return 0

@@ -32,6 +32,7 @@ __all__ = [
     "EkfConfig",
     "GridConfig",
     "IcpConfig",
+    "LoopConfig",
     "MapperConfig",
     "PRESETS",
     "RobotConfig",
@@ -167,6 +168,56 @@ class RobotConfig:
 
 
 @dataclass
+class LoopConfig:
+    """Loop closure (:mod:`lidarmap.loops`), run by :meth:`lidarmap.Mapper.close_loops` at
+    the end of a run: the keyframes as a pose graph, with loop edges where a keyframe's scan
+    aligns with old keyframes near its estimated position.
+
+    enabled : run it (the pipeline and the CLI call it after the last revolution).
+    search_radius (m) : old keyframes this close to a keyframe's estimate are candidates;
+        min_separation : ... if at least this many keyframes older; max_visits : at most
+        this many earlier visits of the place are tried.
+    submap_keyframes : the candidate's neighbours on each side joined into its submap;
+        voxel (m) : its voxel filter.
+    coarse_voxel (m), coarse_distance (m) : the coarse point-to-point stage (Cauchy kernel)
+        on voxelised clouds, which absorbs the drift; max_distance (m) : the fine
+        point-to-line gate.
+    min_fitness, max_rmse (m) : the fine alignment must explain this much of the scan this
+        tightly; max_correction (m, rad) : and move it at most this far from the estimate;
+        max_position_sigma (m), max_heading_sigma (rad) : and constrain every direction.
+    covariance_scale, covariance_floor (m^2, m^2, rad^2) : a loop edge's covariance from
+        the alignment's.
+    odometry_sigma (m, rad), odometry_drift (per m or rad) : standard deviations of the
+        EKF's relative pose between consecutive keyframes.
+    kernel, kernel_scale : robust kernel on the loop edges' whitened error.
+    max_iterations : of the optimiser; rounds : search-and-optimise rounds.
+    """
+
+    enabled: bool = True
+    search_radius: float = 3.0
+    min_separation: int = 30
+    max_visits: int = 2
+    submap_keyframes: int = 3
+    voxel: float = 0.02
+    coarse_voxel: float = 0.05
+    coarse_distance: float = 0.5
+    max_distance: float = 0.1
+    min_fitness: float = 0.8
+    max_rmse: float = 0.03
+    max_correction: List[float] = field(default_factory=lambda: [1.5, 0.35])
+    max_position_sigma: float = 0.01
+    max_heading_sigma: float = 0.005
+    covariance_scale: float = 10.0
+    covariance_floor: List[float] = field(default_factory=lambda: [1e-4, 1e-4, 1e-4])
+    odometry_sigma: List[float] = field(default_factory=lambda: [0.01, 0.005])
+    odometry_drift: float = 0.05
+    kernel: str = "cauchy"
+    kernel_scale: float = 3.0
+    max_iterations: int = 30
+    rounds: int = 2
+
+
+@dataclass
 class MapperConfig:
     """Everything the :class:`lidarmap.Mapper` needs. ``MapperConfig.preset(name)``,
     ``MapperConfig.from_yaml(path)``, ``config.to_yaml(path)``."""
@@ -177,6 +228,7 @@ class MapperConfig:
     ekf: EkfConfig = field(default_factory=EkfConfig)
     grid: GridConfig = field(default_factory=GridConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -197,6 +249,7 @@ class MapperConfig:
                               R=[400.0 * _MM2, 400.0 * _MM2, 0.001], r_from_icp=False, gyro_variance=None,
                               heading_from="gyro"),
                 grid=GridConfig(size=4.0, resolution=0.04, p_occ=0.6, p_free=0.4, growable=False),
+                loop=LoopConfig(enabled=False),
             )
         raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
 
@@ -273,6 +326,21 @@ class MapperConfig:
         _check(e.heading_from in ("icp+gyro", "gyro"), "ekf.heading_from", "'icp+gyro' or 'gyro'")
         _check(e.icp_covariance_scale > 0, "ekf.icp_covariance_scale", "> 0")
         _check(g.size > 0 and g.resolution > 0, "grid.size/resolution", "> 0 (m)")
+        lp = self.loop
+        for name in ("search_radius", "voxel", "coarse_voxel", "coarse_distance", "max_distance", "max_rmse",
+                     "max_position_sigma", "max_heading_sigma", "covariance_scale", "kernel_scale"):
+            _check(float(getattr(lp, name)) > 0, f"loop.{name}", "> 0")
+        _check(int(lp.min_separation) >= 1 and int(lp.max_visits) >= 1 and int(lp.submap_keyframes) >= 0,
+               "loop.min_separation/max_visits/submap_keyframes", "min_separation >= 1, max_visits >= 1, submap_keyframes >= 0")
+        _check(0.0 <= lp.min_fitness <= 1.0, "loop.min_fitness", "in [0, 1]")
+        _check(len(lp.max_correction) == 2 and all(float(v) > 0 for v in lp.max_correction), "loop.max_correction",
+               "two positive limits [m, rad]")
+        _check(len(lp.odometry_sigma) == 2 and all(float(v) > 0 for v in lp.odometry_sigma) and lp.odometry_drift >= 0,
+               "loop.odometry_sigma/odometry_drift", "two positive deviations [m, rad] and a drift >= 0")
+        _check(len(lp.covariance_floor) == 3 and all(float(v) >= 0 for v in lp.covariance_floor), "loop.covariance_floor",
+               "three non-negative variances")
+        _check(lp.kernel in ("none", "huber", "cauchy"), "loop.kernel", "none, huber or cauchy")
+        _check(int(lp.max_iterations) >= 1 and int(lp.rounds) >= 1, "loop.max_iterations/rounds", ">= 1")
         r = self.robot
         _check(r.wheel_radius > 0 and r.track > 0 and r.encoder_slots >= 1, "robot", "positive wheel_radius, track, encoder_slots")
 

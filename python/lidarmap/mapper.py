@@ -62,6 +62,7 @@ class MapperStats:
     predictions: int = 0
     gyro_updates: int = 0
     keyframes: int = 0
+    loop_closures: int = 0
     recovery_attempts: int = 0
     relocalisations: int = 0
     icp_iterations: List[int] = field(default_factory=list)
@@ -72,7 +73,7 @@ class MapperStats:
             "revolutions": self.revolutions, "aligned": self.aligned, "rejected": self.rejected,
             "too_few_points": self.too_few_points, "predictions": self.predictions,
             "gyro_updates": self.gyro_updates, "keyframes": self.keyframes,
-            "recovery_attempts": self.recovery_attempts, "relocalisations": self.relocalisations,
+            "loop_closures": self.loop_closures, "recovery_attempts": self.recovery_attempts, "relocalisations": self.relocalisations,
             "icp_iterations_median": float(np.median(it)),
         }
 
@@ -100,10 +101,7 @@ class Mapper:
         c = self.config
         self.start = as_pose(start, "start").copy()
         self.ekf = EKF(self.start, P0=c.ekf.P0, Q=c.ekf.Q, R=c.ekf.R)
-        g = c.grid
-        self.grid = OccupancyGrid(g.size, g.resolution, p_occ=g.p_occ, p_free=g.p_free, clamp=g.clamp,
-                                  growable=g.growable, max_size=g.max_size,
-                                  center=self.start[:2] if g.growable else (0.0, 0.0))
+        self.grid = self._new_grid()
         self.stats = MapperStats()
         self._dead_reckoning = self.start.copy()  # the "predicted" pose: control input alone
         self._t: Optional[float] = None  # time the filter's state refers to, s
@@ -132,6 +130,19 @@ class Mapper:
         self._last_log_odometry: Optional[np.ndarray] = None
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
+        # Loop closure (config.loop.enabled): every revolution's points and keyframe.
+        self._keyframe_revolution: List[int] = []  # revolution index of each keyframe
+        self._keyframe_scans: List[np.ndarray] = []  # its points in its sensor frame
+        self._revolution_points: List[np.ndarray] = []
+        self._revolution_keyframe: List[int] = []  # latest keyframe at each revolution, -1: none
+        self._optimized: Optional[np.ndarray] = None
+        self.loop_result = None
+
+    def _new_grid(self) -> OccupancyGrid:
+        g = self.config.grid
+        return OccupancyGrid(g.size, g.resolution, p_occ=g.p_occ, p_free=g.p_free, clamp=g.clamp,
+                             growable=g.growable, max_size=g.max_size,
+                             center=self.start[:2] if g.growable else (0.0, 0.0))
 
     # ------------------------------------------------------------------ public API
     @property
@@ -143,6 +154,12 @@ class Mapper:
     def corrected(self) -> np.ndarray:
         """The EKF's trajectory, (N, 4) rows [t s, x m, y m, theta rad], one per revolution."""
         return np.array(self._corrected, dtype=np.float64).reshape(-1, 4)
+
+    @property
+    def optimized(self) -> Optional[np.ndarray]:
+        """After :meth:`close_loops`: the corrected trajectory with the loop closures' pose
+        graph applied, (N, 4) rows [t s, x m, y m, theta rad]; else None."""
+        return None if self._optimized is None else self._optimized.copy()
 
     @property
     def covariances(self) -> np.ndarray:
@@ -220,6 +237,39 @@ class Mapper:
         pts, kept = _core.polar_to_cartesian(r, a, self.config.scan.min_range, self.config.scan.max_range)
         return self._process(pts, st[kept.astype(np.intp)], t) == 1
 
+    def close_loops(self):
+        """Close loops over the keyframes (:mod:`lidarmap.loops`) and rebuild the map.
+
+        Call once, after the last revolution (:meth:`finish`); the pipeline and the CLI do.
+        Every revolution moves with the correction of its latest keyframe; :attr:`grid`
+        becomes the map built with those poses and :attr:`optimized` holds them (the EKF's
+        :attr:`corrected` trajectory is kept). Returns the
+        :class:`~lidarmap.loops.LoopResult`, or None when ``config.loop.enabled`` is off
+        or the mapper matches scan to scan.
+        """
+        from .loops import close_loops
+
+        c = self.config
+        if not c.loop.enabled or c.icp.mode != "scan_to_map" or not self._keyframe_scans:
+            return None
+        corrected = self.corrected
+        est = corrected[np.asarray(self._keyframe_revolution, dtype=np.intp), 1:]
+        res = close_loops(est, self._keyframe_scans, c.loop)
+        self.loop_result = res
+        self.stats.loop_closures = len(res.closures)
+        opt = corrected.copy()
+        for r, k in enumerate(self._revolution_keyframe):
+            if k >= 0:
+                opt[r, 1:] = _compose(res.poses[k], _between(est[k], corrected[r, 1:]))
+        self._optimized = opt
+        if res.closures:
+            grid = self._new_grid()
+            for row, pts in zip(opt, self._revolution_points):
+                if len(pts):
+                    grid.insert(row[1:], pts)
+            self.grid = grid
+        return res
+
     def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "") -> Dict[str, Path]:
         """Write the map and trajectories to ``out_dir``.
 
@@ -240,6 +290,9 @@ class Mapper:
         write_tum(out / "trajectory_corrected.tum", self.corrected)
         files["trajectory_predicted.tum"] = out / "trajectory_predicted.tum"
         files["trajectory_corrected.tum"] = out / "trajectory_corrected.tum"
+        if self._optimized is not None:
+            write_tum(out / "trajectory_optimized.tum", self._optimized)
+            files["trajectory_optimized.tum"] = out / "trajectory_optimized.tum"
         if groundtruth is not None and len(groundtruth):
             write_tum(out / "trajectory_groundtruth.tum", groundtruth)
             files["trajectory_groundtruth.tum"] = out / "trajectory_groundtruth.tum"
@@ -251,7 +304,8 @@ class Mapper:
             matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig = plot_map(self.grid, self.predicted, self.corrected, groundtruth=groundtruth, title=title)
+        fig = plot_map(self.grid, self.predicted, self.corrected, groundtruth=groundtruth, optimized=self._optimized,
+                       title=title)
         fig.savefig(out / "map.png", dpi=120, bbox_inches="tight")
         plt.close(fig)
         files["map.png"] = out / "map.png"
@@ -461,6 +515,9 @@ class Mapper:
         pose = self.ekf.x
         if len(pts):
             self.grid.insert(pose, pts)
+        if c.loop.enabled and c.icp.mode == "scan_to_map":
+            self._revolution_points.append(pts)
+            self._revolution_keyframe.append(len(self._keyframe_scans) - 1)
         self._predicted.append([t, *self._dead_reckoning])
         self._corrected.append([t, *pose])
         self._covariances.append(self.ekf.P)
@@ -553,6 +610,9 @@ class Mapper:
             world = _core.transform_points(pose_to_matrix(pose), np.ascontiguousarray(pts))
             self._keyframes.append(world)
             self._keyframe_pose = pose
+            if self.config.loop.enabled:
+                self._keyframe_revolution.append(len(self._corrected))  # this revolution's index
+                self._keyframe_scans.append(np.ascontiguousarray(pts))
             self._matcher = IcpMatcher(_core.voxel_downsample(np.concatenate(list(self._keyframes)), self.config.icp.voxel))
             self.stats.keyframes += 1
         return trusted

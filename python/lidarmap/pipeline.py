@@ -77,6 +77,7 @@ def run_scenario(name: str, *, config: Optional[MapperConfig] = None, seed: int 
     rec = sc.run(seed=seed)
     mapper = Mapper(config, start=sc.start)
     feed_recording(mapper, rec, progress=progress)
+    mapper.close_loops()
     return MappingRun(mapper, _truth_of(rec), {"scenario": sc, "recording": rec, "duration_s": rec.duration})
 
 
@@ -113,6 +114,7 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
         start = rec.meta.get("start", (0.0, 0.0, 0.0))
         mapper = Mapper(cfg, start=start)
         feed_recording(mapper, rec, progress=progress)
+        mapper.close_loops()
         return MappingRun(mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration,
                                                    "wall_s": time.perf_counter() - t0})
     from .io import read_log as read_scans
@@ -148,9 +150,12 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
         import warnings
 
         warnings.warn(f"{p}: {backwards} scan(s) stamped before their predecessor were mapped at the previous time")
+    t_loops = time.perf_counter()
+    mapper.close_loops()
+    loops_s = time.perf_counter() - t_loops
     gt = None
     if log.reference_poses is not None:
         gt = np.column_stack([log.times[:n], log.reference_poses[:n]])
     info = {"format": log.format, "scans": n, "backward_times": backwards, "duration_s": float(log.times[n - 1] - log.times[0]) if n else 0.0,
-            "read_s": read_s, "wall_s": time.perf_counter() - t0, "log": log}
+            "read_s": read_s, "loops_s": loops_s, "wall_s": time.perf_counter() - t0, "log": log}
     return MappingRun(mapper, gt, info)

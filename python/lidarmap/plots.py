@@ -13,9 +13,10 @@ import numpy as np
 __all__ = ["plot_map", "plot_trajectories", "LiveView"]
 
 
-def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=None, ax=None, title: str = "",
-             colorbar: bool = True):
-    """Draw ``grid`` with trajectories ((N, 4) [t, x, y, theta] or (N, >=2) [x, y]).
+def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None, ax=None,
+             title: str = "", colorbar: bool = True):
+    """Draw ``grid`` with trajectories ((N, 4) [t, x, y, theta] or (N, >=2) [x, y]);
+    ``optimized``: the loop-closed trajectory, drawn solid orange.
 
     Returns the figure. ``robot``: (x, y) of the red dot (default: the last corrected pose).
     """
@@ -33,7 +34,7 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, robot=No
                    vmax=1.0, interpolation="nearest")
     if colorbar:
         fig.colorbar(im, ax=ax, label="occupancy probability", fraction=0.046, pad=0.04)
-    plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, robot=robot)
+    plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, optimized=optimized, robot=robot)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")
@@ -83,19 +84,23 @@ def _xy(traj) -> Optional[np.ndarray]:
     return a[:, 1:3] if a.shape[1] >= 4 else a[:, :2]
 
 
-def plot_trajectories(ax, predicted=None, corrected=None, *, groundtruth=None, robot=None) -> None:
-    """Add the thesis's trajectory lines and the robot's red dot to ``ax``."""
-    p, c, g = _xy(predicted), _xy(corrected), _xy(groundtruth)
+def plot_trajectories(ax, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None) -> None:
+    """Add the thesis's trajectory lines and the robot's red dot to ``ax`` (and the
+    loop-closed trajectory, solid orange, when given)."""
+    p, c, g, o = _xy(predicted), _xy(corrected), _xy(groundtruth), _xy(optimized)
     if g is not None:
         ax.plot(g[:, 0], g[:, 1], color="tab:blue", lw=1.0, alpha=0.7, label="ground truth")
     if p is not None:
         ax.plot(p[:, 0], p[:, 1], "k--", lw=1.2, label="predicted")
     if c is not None:
         ax.plot(c[:, 0], c[:, 1], "--", color="green", lw=1.2, label="corrected")
-    dot = robot if robot is not None else (c[-1] if c is not None else None)
+    if o is not None:
+        ax.plot(o[:, 0], o[:, 1], "-", color="tab:orange", lw=1.0, label="loop-closed")
+    last = o if o is not None else c
+    dot = robot if robot is not None else (last[-1] if last is not None else None)
     if dot is not None:
         ax.plot([dot[0]], [dot[1]], "o", color="red", ms=6, label="robot")
-    if any(x is not None for x in (p, c, g)):
+    if any(x is not None for x in (p, c, g, o)):
         ax.legend(loc="upper right", fontsize=8)
 
 

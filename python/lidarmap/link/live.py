@@ -61,7 +61,7 @@ class LiveView:
 def map_live(source, mapper, *, duration: Optional[float] = None, view: Optional[LiveView] = None,
              poll_timeout: float = 0.1, on_chunk: Optional[Callable[[Any], None]] = None) -> Dict[str, Any]:
     """Feed ``mapper`` with ``source.poll()`` chunks until ``duration`` s have passed (None:
-    until Ctrl-C or the window is closed); then ``mapper.finish()``. Returns a summary:
+    until Ctrl-C or the window is closed); then ``mapper.finish()`` and ``mapper.close_loops()``. Returns a summary:
     seconds, revolutions, samples, chunks and whether it was interrupted."""
     start = time.monotonic()
     summary = {"seconds": 0.0, "revolutions": 0, "lidar_samples": 0, "chunks": 0, "interrupted": False}
@@ -83,6 +83,7 @@ def map_live(source, mapper, *, duration: Optional[float] = None, view: Optional
     flushed = mapper.finish()
     if isinstance(flushed, int):
         summary["revolutions"] += flushed
+    mapper.close_loops()
     summary["seconds"] = time.monotonic() - start
     if view is not None and view.open:
         view.update(force=True)

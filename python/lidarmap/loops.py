@@ -1,0 +1,208 @@
+"""Loop closure: the mapper's keyframes as a pose graph, optimised when places are revisited.
+
+The EKF and the scan-to-map matching keep the trajectory locally accurate, but heading
+errors add up over a building (MIT CSAIL: 0.3 m on relations a lap apart). When the robot
+comes back to a place it mapped long before, the scan of the new keyframe matched against
+the old keyframes there says where it really is. :func:`close_loops` builds a pose graph
+(Lu and Milios 1997; Grisetti et al. 2010):
+
+- a node per keyframe, at the EKF's pose;
+- an edge between consecutive keyframes, the EKF's relative pose, with a standard deviation
+  that grows with the distance and the turn between them;
+- a loop edge for every keyframe whose scan aligns with a submap of old keyframes near its
+  estimated position (coarse point-to-point with a wide gate, then point-to-line), when
+  the alignment explains most of the scan, fits tightly and constrains every direction;
+
+and optimises it (:class:`lidarmap.PoseGraph`, sparse Levenberg-Marquardt) with a robust
+kernel on the loop edges, so that a wrong closure in a repetitive corridor cannot drag
+the graph. The search is repeated from the optimised poses, which brings more places
+within reach.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import List, Sequence, Tuple
+
+import numpy as np
+
+from . import _core
+from .icp import IcpMatcher
+
+__all__ = ["LoopClosure", "LoopResult", "close_loops"]
+
+
+@dataclass
+class LoopClosure:
+    """A loop edge: keyframe ``new`` seen from keyframe ``old`` at ``relative`` (x m, y m,
+    theta rad), with the alignment's fitness, RMSE (m) and covariance (m^2, rad^2)."""
+
+    old: int
+    new: int
+    relative: np.ndarray
+    fitness: float
+    rmse: float
+    covariance: np.ndarray = field(repr=False)
+
+
+@dataclass
+class LoopResult:
+    """Optimised keyframe poses (K, 3), the closures used, and the graph's chi^2 before and
+    after the last optimisation."""
+
+    poses: np.ndarray
+    closures: List[LoopClosure]
+    rounds: int
+    chi2_initial: float = 0.0
+    chi2_final: float = 0.0
+
+
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    d = b[2] - a[2]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, math.atan2(math.sin(d), math.cos(d))])
+
+
+def _matrix(p) -> np.ndarray:
+    c, s = math.cos(p[2]), math.sin(p[2])
+    return np.array([[c, -s, p[0]], [s, c, p[1]], [0.0, 0.0, 1.0]])
+
+
+def _pose(T: np.ndarray) -> np.ndarray:
+    return np.array([T[0, 2], T[1, 2], math.atan2(T[1, 0], T[0, 0])])
+
+
+def sequential_information(relative: np.ndarray, cfg) -> np.ndarray:
+    """Information (1/m^2, 1/rad^2) of the EKF's relative pose between consecutive
+    keyframes: standard deviations ``odometry_sigma`` plus ``odometry_drift`` times the
+    distance (m) and the turn (rad)."""
+    dist, turn = math.hypot(relative[0], relative[1]), abs(relative[2])
+    sxy = cfg.odometry_sigma[0] + cfg.odometry_drift * (dist + 0.1 * turn)
+    sth = cfg.odometry_sigma[1] + cfg.odometry_drift * (turn + 0.1 * dist)
+    return np.diag([1.0 / sxy**2, 1.0 / sxy**2, 1.0 / sth**2])
+
+
+def _submap(poses: np.ndarray, scans: Sequence[np.ndarray], centre: int, half: int, voxel: float) -> np.ndarray:
+    """Keyframes centre-half .. centre+half in the frame of keyframe ``centre``."""
+    parts = []
+    for m in range(max(centre - half, 0), min(centre + half + 1, len(scans))):
+        if len(scans[m]):
+            parts.append(_core.transform_points(_matrix(_between(poses[centre], poses[m])), scans[m]))
+    pts = np.ascontiguousarray(np.concatenate(parts)) if parts else np.zeros((0, 2))
+    return _core.voxel_downsample(pts, voxel) if len(pts) else pts
+
+
+def find_closures(poses: np.ndarray, scans: Sequence[np.ndarray], cfg, known=frozenset()) -> List[LoopClosure]:
+    """Loop edges between keyframes at least ``min_separation`` apart whose estimated
+    positions are within ``search_radius`` m (pairs in ``known`` are skipped)."""
+    from scipy.spatial import cKDTree
+
+    n = len(poses)
+    if n <= cfg.min_separation:
+        return []
+    tree = cKDTree(poses[:, :2])
+    out: List[LoopClosure] = []
+    matchers = {}
+    for k in range(cfg.min_separation, n):
+        if len(scans[k]) < 20:
+            continue
+        near = [j for j in tree.query_ball_point(poses[k, :2], cfg.search_radius) if j <= k - cfg.min_separation]
+        if not near:
+            continue
+        # The nearest old keyframe of each earlier visit (runs of consecutive indices).
+        near.sort()
+        visits, run = [], [near[0]]
+        for j in near[1:]:
+            if j - run[-1] > cfg.min_separation:
+                visits.append(run)
+                run = []
+            run.append(j)
+        visits.append(run)
+        for run in visits[-cfg.max_visits:]:
+            j = min(run, key=lambda m: float(np.hypot(*(poses[m, :2] - poses[k, :2]))))
+            if (j, k) in known:
+                continue
+            if j not in matchers:
+                sub = _submap(poses, scans, j, cfg.submap_keyframes, cfg.voxel)
+                matchers[j] = (IcpMatcher(_core.voxel_downsample(sub, cfg.coarse_voxel)), IcpMatcher(sub)) if len(sub) >= 20 else None
+            if matchers[j] is None:
+                continue
+            closure = _align(k, j, poses, scans[k], matchers[j], cfg)
+            if closure is not None:
+                out.append(closure)
+    return out
+
+
+def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
+    coarse_m, fine_m = matchers
+    init = _matrix(_between(poses[j], poses[k]))
+    coarse = coarse_m.align(_core.voxel_downsample(scan, cfg.coarse_voxel), init=init, max_distance=cfg.coarse_distance,
+                            max_iterations=40, tolerance=1e-5, method="point_to_point", kernel="cauchy",
+                            kernel_scale=0.5 * cfg.coarse_distance)
+    if coarse.correspondences < 10:
+        return None
+    fine = fine_m.align(scan, init=coarse.matrix, max_distance=cfg.max_distance, max_iterations=50, tolerance=1e-6,
+                        method="point_to_line", kernel="cauchy", kernel_scale=0.3 * cfg.max_distance)
+    if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
+        return None
+    rel = _pose(fine.matrix)
+    d = _between(_pose(init), rel)
+    if math.hypot(d[0], d[1]) > cfg.max_correction[0] or abs(d[2]) > cfg.max_correction[1]:
+        return None
+    cov = 0.5 * (fine.covariance + fine.covariance.T)
+    ev = np.linalg.eigvalsh(cov[:2, :2])
+    if not (ev.max() <= cfg.max_position_sigma**2 and cov[2, 2] <= cfg.max_heading_sigma**2):
+        return None  # a corridor or a single wall: some direction is not constrained
+    return LoopClosure(j, k, rel, float(fine.fitness), float(fine.rmse), cov)
+
+
+def loop_information(c: LoopClosure, cfg) -> np.ndarray:
+    """Information of a loop edge: the inverse of the alignment's covariance scaled by
+    ``covariance_scale`` and floored at ``covariance_floor``."""
+    cov = cfg.covariance_scale * c.covariance + np.diag(cfg.covariance_floor)
+    return np.linalg.inv(0.5 * (cov + cov.T))
+
+
+def optimise(poses: np.ndarray, closures: Sequence[LoopClosure], cfg) -> Tuple[np.ndarray, float, float]:
+    """Optimise the keyframe graph; returns (poses, chi2 before, chi2 after)."""
+    from .posegraph import PoseGraph
+
+    n = len(poses)
+    g = PoseGraph()
+    g.add_nodes(poses)
+    seq_i = np.arange(n - 1)
+    seq_z = np.array([_between(poses[k], poses[k + 1]) for k in range(n - 1)]).reshape(-1, 3)
+    seq_info = np.array([sequential_information(z, cfg) for z in seq_z]).reshape(-1, 3, 3)
+    g.add_edges(seq_i, seq_i + 1, seq_z, seq_info)
+    if closures:
+        g.add_edges(np.array([c.old for c in closures]), np.array([c.new for c in closures]),
+                    np.array([c.relative for c in closures]), np.array([loop_information(c, cfg) for c in closures]),
+                    kernel=cfg.kernel, kernel_scale=cfg.kernel_scale)
+    res = g.optimize(max_iterations=cfg.max_iterations)
+    return g.poses, float(res.initial_chi2), float(res.final_chi2)
+
+
+def close_loops(poses, scans: Sequence[np.ndarray], cfg) -> LoopResult:
+    """Find loop closures among keyframes and optimise.
+
+    Parameters
+    ----------
+    poses : (K, 3) keyframe poses (x m, y m, theta rad) in the map frame.
+    scans : K point sets (N_k, 2), m, each in its keyframe's sensor frame.
+    cfg : a :class:`lidarmap.config.LoopConfig`.
+    """
+    est = np.array(poses, dtype=np.float64).reshape(-1, 3)
+    if len(scans) != len(est):
+        raise ValueError(f"scans must hold one point set per pose: {len(scans)} for {len(est)} poses")
+    closures: List[LoopClosure] = []
+    chi0 = chi1 = 0.0
+    rounds = 0
+    for _ in range(cfg.rounds):
+        new = find_closures(est, scans, cfg, known=frozenset((c.old, c.new) for c in closures))
+        if not new:
+            break
+        closures += new
+        rounds += 1
+        est, chi0, chi1 = optimise(np.array(poses, dtype=np.float64).reshape(-1, 3), closures, cfg)
+    return LoopResult(est, closures, rounds, chi0, chi1)

@@ -1,0 +1,78 @@
+"""Loop closure: closures measured against the truth, the optimised graph against the truth."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from lidarmap.config import LoopConfig, MapperConfig
+from lidarmap.loops import close_loops, find_closures
+from lidarmap.se2 import compose, inverse
+from lidarmap.synthetic import room_segments, scan
+
+
+def _two_laps(drift_per_step=(0.0, 0.0, math.radians(0.15)), n=80, seed=0):
+    """Keyframes on a 1.6 m circle in a 8 m room, driven twice (n per lap), with the scans
+    each keyframe sees, and estimates that drift by ``drift_per_step`` per keyframe."""
+    rng = np.random.default_rng(seed)
+    segs = room_segments(4.0)
+    truth = []
+    for k in range(2 * n):
+        a = 2 * np.pi * k / n
+        truth.append(np.array([1.6 * math.cos(a) - 0.5, 1.6 * math.sin(a) - 0.3, a + np.pi / 2]))
+    scans = [scan(p, n=360, noise=0.01, segments=segs, rng=rng) for p in truth]
+    est = [truth[0]]
+    for k in range(1, 2 * n):
+        step = compose(inverse(truth[k - 1]), truth[k])
+        est.append(compose(compose(est[-1], step), np.asarray(drift_per_step)))
+    return np.array(truth), np.array(est), scans
+
+
+def test_closures_measure_the_true_relative_pose_not_the_drifted_estimate():
+    truth, est, scans = _two_laps()
+    cfg = LoopConfig()
+    found = find_closures(est, scans, cfg)
+    assert len(found) >= 40  # most of the second lap sees the first one again
+    for c in found:
+        assert c.new - c.old >= cfg.min_separation
+        want = compose(inverse(truth[c.old]), truth[c.new])
+        drifted = compose(inverse(est[c.old]), est[c.new])
+        err = np.hypot(*(c.relative[:2] - want[:2]))
+        # Measured: median 2 mm, worst 12 mm and 0.5 degrees (10 mm range noise).
+        assert err < 0.02 and abs(c.relative[2] - want[2]) < math.radians(0.75)
+        assert np.hypot(*(drifted[:2] - want[:2])) < 1.0  # the estimate was near enough to search
+    worst = max(abs(compose(inverse(est[c.old]), est[c.new])[2] - compose(inverse(truth[c.old]), truth[c.new])[2])
+                for c in found)
+    assert worst > math.radians(5)  # ... and off by up to 12 degrees of heading
+
+
+def test_closures_are_refused_where_the_scan_does_not_constrain_every_direction():
+    # A corridor: two long parallel walls. Every alignment slides along it.
+    segs = np.array([[-20.0, -1.0, 20.0, -1.0], [-20.0, 1.0, 20.0, 1.0]])
+    rng = np.random.default_rng(1)
+    poses = np.array([[0.05 * k, 0.0, 0.0] for k in range(60)])
+    poses[40:] = poses[:20] + [0.02, 0.0, 0.0]  # comes back
+    scans = [scan(p, n=360, noise=0.005, segments=segs, rng=rng) for p in poses]
+    assert find_closures(poses, scans, dataclasses.replace(LoopConfig(), min_separation=20)) == []
+
+
+def test_close_loops_pulls_the_drifted_laps_onto_the_truth():
+    pytest.importorskip("lidarmap.posegraph")
+    truth, est, scans = _two_laps()
+    res = close_loops(est, scans, LoopConfig())
+    before = np.hypot(*(est[:, :2] - truth[:, :2]).T).max()
+    after = np.hypot(*(res.poses[:, :2] - truth[:, :2]).T).max()
+    heading = np.abs(np.angle(np.exp(1j * (res.poses[:, 2] - truth[:, 2])))).max()
+    assert before > 0.4
+    assert after < 0.05 and heading < math.radians(1.0)
+    assert res.chi2_final < res.chi2_initial and res.rounds >= 1
+
+
+def test_close_loops_input_checks_and_the_thesis_preset_has_none():
+    with pytest.raises(ValueError, match="one point set per pose"):
+        close_loops(np.zeros((3, 3)), [np.zeros((5, 2))], LoopConfig())
+    assert not MapperConfig.preset("thesis").loop.enabled
+    with pytest.raises(ValueError, match="loop.min_fitness"):
+        MapperConfig.from_dict({"loop": {"min_fitness": 2.0}})
