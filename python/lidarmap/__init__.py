@@ -21,6 +21,7 @@ from .recording import Recording
 from .log import LogWriter, read_log, write_log
 from .config import MapperConfig
 from .mapper import Mapper
+from .posegraph import PoseGraph, PoseGraphResult
 from .x4 import X4Decoder, X4Packet
 from .protocol import CommandGuard, FrameDecoder
 from . import protocol, x4
@@ -50,6 +51,8 @@ __all__ = [
     "LogWriter",
     "Mapper",
     "MapperConfig",
+    "PoseGraph",
+    "PoseGraphResult",
     "Recording",
     "compose",
     "evaluation",
