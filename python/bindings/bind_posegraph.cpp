@@ -63,7 +63,7 @@ void define_posegraph(py::module_& m) {
             }
             return to_dict(r);
           },
-          py::arg("max_iterations") = 20, py::arg("tolerance") = 1e-9, py::arg("lambda_initial") = 1e-5)
+          py::arg("max_iterations") = 20, py::arg("tolerance") = 1e-9, py::arg("lambda_initial") = 1e-7)
       .def("chi2", &PoseGraph::chi2)
       .def_property_readonly("poses", &PoseGraph::poses)
       .def_property_readonly("num_nodes", &PoseGraph::num_nodes)

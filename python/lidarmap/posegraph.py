@@ -219,7 +219,7 @@ class PoseGraph:
         """Sum of ``e^T information e`` over the edges at the current poses (no kernel)."""
         return float(self._g.chi2())
 
-    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9, lambda_initial: float = 1e-5) -> PoseGraphResult:
+    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9, lambda_initial: float = 1e-7) -> PoseGraphResult:
         """Levenberg-Marquardt over the free nodes; the poses are updated in place.
 
         max_iterations : linearisations at most (>= 0).

@@ -78,7 +78,10 @@ struct PoseGraphOptions {
   /// Stop when an iteration lowers F by less than this fraction of F.
   double tolerance = 1e-9;
   /// Initial damping relative to the largest diagonal entry of H: lambda0 = lambda_initial * max diag(H).
-  double lambda_initial = 1e-5;
+  /// Small, so that steps are nearly Gauss-Newton's while they lower F (on a 1000-node graph
+  /// from odometry, 1e-5 takes 8 iterations where 1e-7 and Gauss-Newton take 5); every
+  /// rejected step multiplies lambda by 2, 4, 8, ...
+  double lambda_initial = 1e-7;
 };
 
 struct PoseGraphResult {
