@@ -100,7 +100,7 @@ class IcpConfig:
     keyframe_distance: float = 0.5
     keyframe_angle: float = 0.2
     local_map_keyframes: int = 30
-    voxel: float = 0.02
+    voxel: float = 0.04
     recover: bool = True
     recover_angle: float = 0.6
     recover_step: float = 0.1
