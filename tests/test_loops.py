@@ -34,7 +34,7 @@ def test_closures_measure_the_true_relative_pose_not_the_drifted_estimate():
     truth, est, scans = _two_laps()
     cfg = LoopConfig()
     found = find_closures(est, scans, cfg)
-    assert len(found) >= 40  # most of the second lap sees the first one again
+    assert len(found) >= 20  # most of the second lap sees the first one again (one search in 3 keyframes)
     for c in found:
         assert c.new - c.old >= cfg.min_separation
         want = compose(inverse(truth[c.old]), truth[c.new])

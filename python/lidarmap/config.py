@@ -176,7 +176,8 @@ class LoopConfig:
     enabled : run it (the pipeline and the CLI call it after the last revolution).
     search_radius (m) : old keyframes this close to a keyframe's estimate are candidates;
         min_separation : ... if at least this many keyframes older; max_visits : at most
-        this many earlier visits of the place are tried.
+        this many earlier visits of the place are tried; stride : after a search, the
+        next stride - 1 keyframes are not searched.
     submap_keyframes : the candidate's neighbours on each side joined into its submap;
         voxel (m) : its voxel filter.
     coarse_voxel (m), coarse_distance (m) : the coarse point-to-point stage (Cauchy kernel)
@@ -197,6 +198,7 @@ class LoopConfig:
     search_radius: float = 3.0
     min_separation: int = 30
     max_visits: int = 2
+    stride: int = 3
     submap_keyframes: int = 3
     voxel: float = 0.02
     coarse_voxel: float = 0.05
@@ -330,8 +332,9 @@ class MapperConfig:
         for name in ("search_radius", "voxel", "coarse_voxel", "coarse_distance", "max_distance", "max_rmse",
                      "max_position_sigma", "max_heading_sigma", "covariance_scale", "kernel_scale"):
             _check(float(getattr(lp, name)) > 0, f"loop.{name}", "> 0")
-        _check(int(lp.min_separation) >= 1 and int(lp.max_visits) >= 1 and int(lp.submap_keyframes) >= 0,
-               "loop.min_separation/max_visits/submap_keyframes", "min_separation >= 1, max_visits >= 1, submap_keyframes >= 0")
+        _check(int(lp.min_separation) >= 1 and int(lp.max_visits) >= 1 and int(lp.submap_keyframes) >= 0
+               and int(lp.stride) >= 1, "loop.min_separation/max_visits/submap_keyframes/stride",
+               "min_separation >= 1, max_visits >= 1, submap_keyframes >= 0, stride >= 1")
         _check(0.0 <= lp.min_fitness <= 1.0, "loop.min_fitness", "in [0, 1]")
         _check(len(lp.max_correction) == 2 and all(float(v) > 0 for v in lp.max_correction), "loop.max_correction",
                "two positive limits [m, rad]")

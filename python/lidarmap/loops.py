@@ -96,20 +96,24 @@ def _submap(poses: np.ndarray, scans: Sequence[np.ndarray], centre: int, half: i
 def find_closures(poses: np.ndarray, scans: Sequence[np.ndarray], cfg, known=frozenset()) -> List[LoopClosure]:
     """Loop edges between keyframes at least ``min_separation`` apart whose estimated
     positions are within ``search_radius`` m (pairs in ``known`` are skipped)."""
-    from scipy.spatial import cKDTree
-
     n = len(poses)
     if n <= cfg.min_separation:
         return []
-    tree = cKDTree(poses[:, :2])
     out: List[LoopClosure] = []
     matchers = {}
+    xy = poses[:, :2]
+    r2 = cfg.search_radius**2
+    last_searched = -(10**9)
     for k in range(cfg.min_separation, n):
-        if len(scans[k]) < 20:
+        # After a search the next `stride` - 1 keyframes are skipped: neighbouring
+        # keyframes of one visit say nearly the same thing.
+        if len(scans[k]) < 20 or k - last_searched < cfg.stride:
             continue
-        near = [j for j in tree.query_ball_point(poses[k, :2], cfg.search_radius) if j <= k - cfg.min_separation]
+        old = xy[: k - cfg.min_separation + 1]
+        near = list(np.flatnonzero(((old - xy[k]) ** 2).sum(axis=1) <= r2))
         if not near:
             continue
+        last_searched = k
         # The nearest old keyframe of each earlier visit (runs of consecutive indices).
         near.sort()
         visits, run = [], [near[0]]
