@@ -128,6 +128,12 @@ class EKF:
         self._f.update_linear(zz, HH, RR, rows)
         return self._f.nis
 
+    def _update_pose(self, z: np.ndarray, R: np.ndarray) -> float:
+        """:meth:`update` for callers whose z (3,) and R (3, 3) are already float64 arrays
+        (the mapper, once per revolution); the core still refuses a bad R."""
+        self._f.update_pose(z, R)
+        return self._f.nis
+
     def update_heading(self, theta: float, variance: float) -> float:
         """Correct with a heading (rad, any wrap, e.g. the gyro's [0, 2 pi)) of variance rad^2; returns NIS."""
         self._f.update_heading(float(theta), float(variance))

@@ -144,8 +144,8 @@ def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
     coarse = coarse_m.align(_core.voxel_downsample(scan, cfg.coarse_voxel), init=init, max_distance=cfg.coarse_distance,
                             max_iterations=40, tolerance=1e-5, method="point_to_point", kernel="cauchy",
                             kernel_scale=0.5 * cfg.coarse_distance)
-    if coarse.correspondences < 10:
-        return None
+    if coarse.correspondences < 10 or coarse.fitness < cfg.min_fitness:
+        return None  # within the wide gate too little of the scan meets the submap: no overlap
     fine = fine_m.align(scan, init=coarse.matrix, max_distance=cfg.max_distance, max_iterations=50, tolerance=1e-6,
                         method="point_to_line", kernel="cauchy", kernel_scale=0.3 * cfg.max_distance)
     if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):

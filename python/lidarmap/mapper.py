@@ -479,8 +479,8 @@ class Mapper:
         one LM393 slot of difference between the wheels is 0.08 rad -- so their turn rate
         over one revolution would bend straight walls."""
         t0 = self._revolution_start_t
-        if t0 is None or t_end - t0 <= 1e-6 or len(pts) == 0:
-            return pts
+        if t0 is None or t_end - t0 <= 1e-6 or len(pts) == 0 or times.min() >= t_end:
+            return pts  # nothing to move (a scan-level log stamps every reading at the scan's time)
         d = _between(self._revolution_start_pose, self._dead_reckoning)
         T = t_end - t0
         rate = self._turn_rate(t0, t_end)
@@ -568,7 +568,7 @@ class Mapper:
             z = np.array([0.0, 0.0, z[2] if heading is None else heading])
         elif e.heading_from == "gyro" and heading is not None:
             z = np.array([z[0], z[1], heading])
-        self._nis.append((t, self.ekf.update(z, R), 3))
+        self._nis.append((t, self.ekf._update_pose(np.asarray(z, dtype=np.float64), R), 3))
         if e.gyro_variance is not None and e.heading_from == "icp+gyro" and heading is not None:
             self._nis.append((t, self.ekf.update_heading(heading, e.gyro_variance), 1))
             self.stats.gyro_updates += 1
