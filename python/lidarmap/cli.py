@@ -59,7 +59,10 @@ def _finish(run, out: Path, title: str, t0: float) -> None:
     print(f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
           f"wall {time.perf_counter() - t0:.2f} s")
     if run.groundtruth is not None and len(m.corrected) > 1:
-        for name, traj in (("predicted", m.predicted), ("corrected", m.corrected)):
+        trajectories = [("predicted", m.predicted), ("corrected", m.corrected)]
+        if m.optimized is not None and m.loop_result is not None and m.loop_result.closures:
+            trajectories.append(("loop-closed", m.optimized))
+        for name, traj in trajectories:
             try:
                 a = ate(traj, run.groundtruth, align=False, max_dt=0.05, interpolate=True)
                 print(f"ATE {name}: RMSE {a.translation.rmse:.4f} m, max {a.translation.max:.4f} m")
