@@ -252,7 +252,7 @@ def test_growable_maps_are_drawn_cropped_to_what_was_observed():
 
 def test_mapper_pose_arithmetic_equals_the_public_se2_functions():
     import lidarmap
-    from lidarmap.mapper import _between, _compose, _wrap
+    from lidarmap.se2 import _between, _compose, _wrap
 
     rng = np.random.default_rng(0)
     for _ in range(2000):

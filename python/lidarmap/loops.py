@@ -28,6 +28,7 @@ import numpy as np
 
 from . import _core
 from .icp import IcpMatcher
+from .se2 import _between, _pose_of, pose_to_matrix
 
 __all__ = ["LoopClosure", "LoopResult", "close_loops"]
 
@@ -57,22 +58,6 @@ class LoopResult:
     chi2_final: float = 0.0
 
 
-def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    d = b[2] - a[2]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, math.atan2(math.sin(d), math.cos(d))])
-
-
-def _matrix(p) -> np.ndarray:
-    c, s = math.cos(p[2]), math.sin(p[2])
-    return np.array([[c, -s, p[0]], [s, c, p[1]], [0.0, 0.0, 1.0]])
-
-
-def _pose(T: np.ndarray) -> np.ndarray:
-    return np.array([T[0, 2], T[1, 2], math.atan2(T[1, 0], T[0, 0])])
-
-
 def sequential_information(relative: np.ndarray, cfg) -> np.ndarray:
     """Information (1/m^2, 1/rad^2) of the EKF's relative pose between consecutive
     keyframes: standard deviations ``odometry_sigma`` plus ``odometry_drift`` times the
@@ -88,7 +73,7 @@ def _submap(poses: np.ndarray, scans: Sequence[np.ndarray], centre: int, half: i
     parts = []
     for m in range(max(centre - half, 0), min(centre + half + 1, len(scans))):
         if len(scans[m]):
-            parts.append(_core.transform_points(_matrix(_between(poses[centre], poses[m])), scans[m]))
+            parts.append(_core.transform_points(pose_to_matrix(_between(poses[centre], poses[m])), scans[m]))
     pts = np.ascontiguousarray(np.concatenate(parts)) if parts else np.zeros((0, 2))
     return _core.voxel_downsample(pts, voxel) if len(pts) else pts
 
@@ -140,7 +125,7 @@ def find_closures(poses: np.ndarray, scans: Sequence[np.ndarray], cfg, known=fro
 
 def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
     coarse_m, fine_m = matchers
-    init = _matrix(_between(poses[j], poses[k]))
+    init = pose_to_matrix(_between(poses[j], poses[k]))
     coarse = coarse_m.align(_core.voxel_downsample(scan, cfg.coarse_voxel), init=init, max_distance=cfg.coarse_distance,
                             max_iterations=40, tolerance=1e-5, method="point_to_point", kernel="cauchy",
                             kernel_scale=0.5 * cfg.coarse_distance)
@@ -150,8 +135,8 @@ def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
                         method="point_to_line", kernel="cauchy", kernel_scale=0.3 * cfg.max_distance)
     if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
         return None
-    rel = _pose(fine.matrix)
-    d = _between(_pose(init), rel)
+    rel = _pose_of(fine.matrix)
+    d = _between(_pose_of(init), rel)
     if math.hypot(d[0], d[1]) > cfg.max_correction[0] or abs(d[2]) > cfg.max_correction[1]:
         return None
     cov = 0.5 * (fine.covariance + fine.covariance.T)

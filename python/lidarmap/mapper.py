@@ -45,7 +45,7 @@ from .ekf import EKF
 from .grid import OccupancyGrid
 from .icp import IcpMatcher, IcpResult
 from .recording import VELOCITY_COMMAND, LidarSamples, Recording
-from .se2 import compose, inverse, pose_to_matrix, wrap_angle
+from .se2 import _between, _compose, _pose_of, _wrap, compose, pose_to_matrix, wrap_angle
 from ._validate import as_pose, as_vector
 
 __all__ = ["Mapper", "MapperStats"]
@@ -685,29 +685,6 @@ def _better(r: IcpResult, r_ok: bool, best: IcpResult, best_ok: bool, margin: fl
     if r_ok != best_ok:
         return r_ok
     return r.fitness > best.fitness + margin
-
-
-def _wrap(a: float) -> float:
-    r = math.fmod(a + math.pi, 2.0 * math.pi)
-    r = r + 2.0 * math.pi if r < 0.0 else r
-    return math.pi if r == 0.0 else r - math.pi  # (-pi, pi], as lidarmap.wrap_angle
-
-
-def _compose(a, b) -> np.ndarray:
-    """compose(a, b) for the mapper's own, already valid poses (no validation: per-scan cost)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])
-
-
-def _between(a, b) -> np.ndarray:
-    """compose(inverse(a), b): pose b in the frame of pose a."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
-
-
-def _pose_of(T: np.ndarray) -> np.ndarray:
-    return np.array([T[0, 2], T[1, 2], math.atan2(T[1, 0], T[0, 0])])
 
 
 def _slice(s: LidarSamples, a: int, b: int) -> LidarSamples:

@@ -4,6 +4,8 @@ Thesis eq. 2/3: a point p_R in the robot frame maps to p_I = R(theta) p_R + t.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import _core
@@ -94,3 +96,29 @@ def voxel_downsample(points, size: float) -> np.ndarray:
     if not (s > 0.0) or not np.isfinite(s):
         raise ValueError(f"size must be a positive, finite voxel side (m), got {size}")
     return _core.voxel_downsample(as_points(points, "points"), s)
+
+
+# Unvalidated forms for the mapper and the loop closure, which call them many times per
+# scan on poses they made themselves.
+def _wrap(a: float) -> float:
+    r = math.fmod(a + math.pi, 2.0 * math.pi)
+    r = r + 2.0 * math.pi if r < 0.0 else r
+    return math.pi if r == 0.0 else r - math.pi  # (-pi, pi], as lidarmap.wrap_angle
+
+
+def _compose(a, b) -> np.ndarray:
+    """compose(a, b) for already valid poses (no validation: the mapper's per-scan cost)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2])])
+
+
+def _between(a, b) -> np.ndarray:
+    """compose(inverse(a), b): pose b in the frame of pose a."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2])])
+
+
+def _pose_of(T: np.ndarray) -> np.ndarray:
+    """(x, y, theta) of a 3x3 homogeneous matrix, unvalidated."""
+    return np.array([T[0, 2], T[1, 2], math.atan2(T[1, 0], T[0, 0])])
