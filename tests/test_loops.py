@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lidarmap.config import LoopConfig, MapperConfig
+from lidarmap.mapper import Mapper
 from lidarmap.loops import close_loops, find_closures
 from lidarmap.se2 import compose, inverse
 from lidarmap.synthetic import room_segments, scan
@@ -76,3 +77,22 @@ def test_close_loops_input_checks_and_the_thesis_preset_has_none():
     assert not MapperConfig.preset("thesis").loop.enabled
     with pytest.raises(ValueError, match="loop.min_fitness"):
         MapperConfig.from_dict({"loop": {"min_fitness": 2.0}})
+
+
+def test_mapper_closes_the_loops_of_the_cluttered_room(tmp_path):
+    """End to end: the virtual robot's cluttered room, seed 0. Measured: corrected ATE
+    0.080 m, loop-closed 0.030 m with 30 closures."""
+    from lidarmap.evaluation import ate, read_tum
+    from lidarmap.pipeline import run_scenario
+
+    run = run_scenario("cluttered-room", seed=0)
+    m = run.mapper
+    assert m.loop_result is not None and len(m.loop_result.closures) >= 10
+    corrected = ate(m.corrected, run.groundtruth, align=False, max_dt=0.05, interpolate=True).translation.rmse
+    closed = ate(m.optimized, run.groundtruth, align=False, max_dt=0.05, interpolate=True).translation.rmse
+    assert closed < 0.045 and closed < 0.6 * corrected
+    files = m.save(tmp_path)
+    np.testing.assert_allclose(read_tum(files["trajectory_optimized.tum"])[:, 1:3], m.optimized[:, 1:3], atol=1e-6)
+    # The thesis preset closes no loops and writes no loop-closed trajectory.
+    thesis = Mapper(MapperConfig.preset("thesis"))
+    assert thesis.close_loops() is None and thesis.optimized is None
