@@ -72,8 +72,21 @@ def test_close_loops_pulls_the_drifted_laps_onto_the_truth():
 
 
 def test_close_loops_input_checks_and_the_thesis_preset_has_none():
-    with pytest.raises(ValueError, match="one point set per pose"):
+    with pytest.raises(ValueError, match="one \\(N, 2\\) point set per pose"):
         close_loops(np.zeros((3, 3)), [np.zeros((5, 2))], LoopConfig())
+    with pytest.raises(ValueError, match=r"poses must have shape \(K, 3\)"):
+        close_loops(np.zeros((3, 2)), [np.zeros((5, 2))] * 3, LoopConfig())
+    with pytest.raises(ValueError, match="poses must be finite"):
+        close_loops(np.array([[0.0, np.nan, 0.0]]), [np.zeros((5, 2))], LoopConfig())
+    with pytest.raises(ValueError, match=r"scans\[1\]"):
+        find_closures(np.zeros((2, 3)), [np.zeros((5, 2)), np.array([[0.0, np.inf]])], LoopConfig())
+    with pytest.raises(ValueError, match=r"scans\[0\] must have shape \(N, 2\)"):
+        find_closures(np.zeros((1, 3)), [np.zeros((5, 3))], LoopConfig())
+    with pytest.raises(TypeError, match="LoopConfig"):
+        close_loops(np.zeros((1, 3)), [np.zeros((5, 2))], {"enabled": True})
+    # Nothing to close: the poses come back as they were.
+    res = close_loops(np.zeros((3, 3)), [np.zeros((0, 2))] * 3, LoopConfig())
+    assert res.closures == [] and res.rounds == 0 and np.array_equal(res.poses, np.zeros((3, 3)))
     assert not MapperConfig.preset("thesis").loop.enabled
     with pytest.raises(ValueError, match="loop.min_fitness"):
         MapperConfig.from_dict({"loop": {"min_fitness": 2.0}})

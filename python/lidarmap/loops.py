@@ -29,6 +29,7 @@ import numpy as np
 from . import _core
 from .icp import IcpMatcher
 from .se2 import _between, _pose_of, pose_to_matrix
+from ._validate import as_points
 
 __all__ = ["LoopClosure", "LoopResult", "close_loops"]
 
@@ -78,9 +79,30 @@ def _submap(poses: np.ndarray, scans: Sequence[np.ndarray], centre: int, half: i
     return _core.voxel_downsample(pts, voxel) if len(pts) else pts
 
 
-def find_closures(poses: np.ndarray, scans: Sequence[np.ndarray], cfg, known=frozenset()) -> List[LoopClosure]:
+def _inputs(poses, scans, cfg):
+    """Poses as a finite (K, 3) float64 array and scans as K C-contiguous (N, 2) arrays, or
+    a ValueError/TypeError naming the argument."""
+    from .config import LoopConfig
+
+    if not isinstance(cfg, LoopConfig):
+        raise TypeError(f"cfg must be a lidarmap.config.LoopConfig, got {type(cfg).__name__}")
+    est = np.asarray(poses, dtype=np.float64)
+    if est.ndim != 2 or est.shape[1] != 3:
+        raise ValueError(f"poses must have shape (K, 3) (x m, y m, theta rad), got shape {est.shape}")
+    if not np.isfinite(est).all():
+        raise ValueError("poses must be finite (no NaN or inf)")
+    if isinstance(scans, np.ndarray) or len(scans) != len(est):
+        raise ValueError(f"scans must hold one (N, 2) point set per pose: {len(scans)} for {len(est)} poses")
+    return est, [as_points(s, f"scans[{k}]") for k, s in enumerate(scans)]
+
+
+def find_closures(poses, scans: Sequence[np.ndarray], cfg, known=frozenset()) -> List[LoopClosure]:
     """Loop edges between keyframes at least ``min_separation`` apart whose estimated
-    positions are within ``search_radius`` m (pairs in ``known`` are skipped)."""
+    positions are within ``search_radius`` m (pairs in ``known`` are skipped).
+
+    ``poses`` (K, 3) m and rad, ``scans`` K point sets (N_k, 2) m in their keyframes'
+    frames, ``cfg`` a :class:`lidarmap.config.LoopConfig`."""
+    poses, scans = _inputs(poses, scans, cfg)
     n = len(poses)
     if n <= cfg.min_separation:
         return []
@@ -181,9 +203,8 @@ def close_loops(poses, scans: Sequence[np.ndarray], cfg) -> LoopResult:
     scans : K point sets (N_k, 2), m, each in its keyframe's sensor frame.
     cfg : a :class:`lidarmap.config.LoopConfig`.
     """
-    est = np.array(poses, dtype=np.float64).reshape(-1, 3)
-    if len(scans) != len(est):
-        raise ValueError(f"scans must hold one point set per pose: {len(scans)} for {len(est)} poses")
+    est, scans = _inputs(poses, scans, cfg)
+    start = est.copy()
     closures: List[LoopClosure] = []
     chi0 = chi1 = 0.0
     rounds = 0
@@ -193,5 +214,5 @@ def close_loops(poses, scans: Sequence[np.ndarray], cfg) -> LoopResult:
             break
         closures += new
         rounds += 1
-        est, chi0, chi1 = optimise(np.array(poses, dtype=np.float64).reshape(-1, 3), closures, cfg)
+        est, chi0, chi1 = optimise(start, closures, cfg)
     return LoopResult(est, closures, rounds, chi0, chi1)
