@@ -184,8 +184,8 @@ def test_recovers_from_an_odometry_stall_and_jump():
 
 
 def test_mit_csail_relation_error_beats_published_scan_matching():
-    """The README's MIT CSAIL figure for the default preset (Kummerle et al. 2009 relations;
-    published scan matching: 0.106 m)."""
+    """The README's MIT CSAIL figures for the default preset (Kummerle et al. 2009 relations;
+    published scan matching 0.106 m, Cartographer 0.032 m)."""
     from _shared_data import dataset
 
     from lidarmap.evaluation import read_relations, relation_error
@@ -194,9 +194,14 @@ def test_mit_csail_relation_error_beats_published_scan_matching():
     rel = read_relations(dataset("mit-csail/mit-csail.relations"))
     res = relation_error(run.mapper.corrected, rel)
     assert res.matched == res.total == 1172
-    assert res.translation_mean_m < 0.10
-    short = res.translation_errors_m[np.abs(rel[:, 1] - rel[:, 0]) < 2.0]
-    assert len(short) == 1044 and short.mean() < 0.03
+    short = np.abs(rel[:, 1] - rel[:, 0]) < 2.0
+    assert short.sum() == 1044 and res.translation_errors_m[short].mean() < 0.03  # measured 0.025
+    # The EKF's long relations swing with small changes of the settings (README: 0.055-0.123 m
+    # over all relations, 0.067 m as shipped), so its bound leaves room; the loop-closed
+    # trajectory is stable (0.027-0.029 m) and held to Cartographer's published 0.032 m.
+    assert res.translation_mean_m < 0.15
+    closed = relation_error(run.mapper.optimized, rel)
+    assert closed.translation_mean_m < 0.032 and closed.translation_errors_m[~short].mean() < 0.07
 
 
 def test_drawn_map_shows_a_one_cell_wall_at_the_figures_resolution():
