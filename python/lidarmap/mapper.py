@@ -16,18 +16,24 @@ Per revolution:
    sensor clock -- encoder intervals (eqs. 10-12, 4-5) when there are encoders, else the
    commanded (v, omega) held between commands, or a log's odometry increments.
 3. **De-skew** (optional): each sample is moved into the frame of the revolution's end
-   with the constant velocity of the motion during the revolution.
+   with the constant velocity of the motion during the revolution (the dead-reckoned
+   speed, the gyro's turn rate).
 4. **ICP**: against the previous revolution from identity, accumulated as
    T_acc = T_acc T (the thesis, eq. 28), or against a local map of recent keyframes from
-   the EKF's prediction (default). Fitness and RMSE are checked before the filter trusts
-   the result.
+   the EKF's prediction (default), with other starts when the prediction is doubtful.
+   Fitness, RMSE and how far the alignment moved the scan are checked before the filter
+   trusts the result.
 5. **Update**: the ICP pose (R from its covariance, or fixed) and the gyro heading, every
    angle innovation wrapped.
 6. **Map**: the revolution's hits inserted into the log-odds grid with the corrected pose
    (Algorithm 1).
 
+After the last revolution, :meth:`Mapper.close_loops` optimises the keyframes as a pose
+graph with loop closures and rebuilds the map (:mod:`lidarmap.loops`).
+
 The "predicted" trajectory is the dead reckoning of the control input alone (the thesis's
-black dashed line); the "corrected" one is the EKF's (green dashed).
+black dashed line); the "corrected" one is the EKF's (green dashed); the "optimized" one is
+the corrected one after loop closure.
 """
 from __future__ import annotations
 
