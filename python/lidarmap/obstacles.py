@@ -29,12 +29,11 @@ wrong place gives the wrong distance.
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Dict, Mapping, Optional
 
 import numpy as np
 
-from ._validate import as_vector
+from ._validate import as_vector, positive
 
 __all__ = ["face_cells", "map_obstacle_distances"]
 
@@ -80,7 +79,7 @@ def face_cells(grid, centre, sensor_position, window: float = 0.15, threshold: f
     """
     c = _point(centre, "centre")
     s = _point(sensor_position, "sensor_position")
-    w = _window(window)
+    w = positive(window, "window", "m")
     if not (0.0 <= float(threshold) < 1.0):
         raise ValueError(f"threshold must be a probability in [0, 1), got {threshold}")
     cells = _occupied_cells(grid, c, w, float(threshold))
@@ -129,12 +128,3 @@ def map_obstacle_distances(grid, sensor_position, midpoints: Mapping[str, object
         face = face_cells(grid, _point(mid, f"midpoints[{name!r}]"), s, window, threshold)
         out[str(name)] = None if face is None else float(np.hypot(*(face.mean(axis=0) - s)))
     return out
-
-
-def _window(value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"window must be a radius in m, got {type(value).__name__}")
-    w = float(value)
-    if not (w > 0.0) or not math.isfinite(w):
-        raise ValueError(f"window must be a positive, finite radius (m), got {value}")
-    return w
