@@ -1,7 +1,7 @@
 """Loop closure: the mapper's keyframes as a pose graph, optimised when places are revisited.
 
 The EKF and the scan-to-map matching keep the trajectory locally accurate, but heading
-errors add up over a building (MIT CSAIL: 0.3 m on relations a lap apart). When the robot
+errors add up over a building (MIT CSAIL: 0.4 m on relations a lap apart). When the robot
 comes back to a place it mapped long before, the scan of the new keyframe matched against
 the old keyframes there says where it really is. :func:`close_loops` builds a pose graph
 (Lu and Milios 1997; Grisetti et al. 2010):
@@ -102,7 +102,11 @@ def find_closures(poses, scans: Sequence[np.ndarray], cfg, known=frozenset()) ->
 
     ``poses`` (K, 3) m and rad, ``scans`` K point sets (N_k, 2) m in their keyframes'
     frames, ``cfg`` a :class:`lidarmap.config.LoopConfig`."""
-    poses, scans = _inputs(poses, scans, cfg)
+    return _find_closures(*_inputs(poses, scans, cfg), cfg, known)
+
+
+def _find_closures(poses: np.ndarray, scans: List[np.ndarray], cfg, known) -> List[LoopClosure]:
+    """:func:`find_closures` on inputs :func:`_inputs` has checked."""
     n = len(poses)
     if n <= cfg.min_separation:
         return []
@@ -209,7 +213,7 @@ def close_loops(poses, scans: Sequence[np.ndarray], cfg) -> LoopResult:
     chi0 = chi1 = 0.0
     rounds = 0
     for _ in range(cfg.rounds):
-        new = find_closures(est, scans, cfg, known=frozenset((c.old, c.new) for c in closures))
+        new = _find_closures(est, scans, cfg, frozenset((c.old, c.new) for c in closures))
         if not new:
             break
         closures += new
