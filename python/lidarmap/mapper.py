@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Deque, Dict, List, Optional, Union
 
@@ -51,7 +51,7 @@ from .ekf import EKF
 from .grid import OccupancyGrid
 from .icp import IcpMatcher, IcpResult
 from .recording import VELOCITY_COMMAND, LidarSamples, Recording
-from .se2 import _between, _compose, _pose_of, _wrap, compose, pose_to_matrix, wrap_angle
+from .se2 import _between, _compose, _pose_of, compose, pose_to_matrix, wrap_angle
 from ._validate import as_pose, as_vector
 
 __all__ = ["Mapper", "MapperStats"]
@@ -74,14 +74,10 @@ class MapperStats:
     icp_iterations: List[int] = field(default_factory=list)
 
     def as_dict(self) -> Dict[str, float]:
-        it = np.asarray(self.icp_iterations) if self.icp_iterations else np.zeros(1)
-        return {
-            "revolutions": self.revolutions, "aligned": self.aligned, "rejected": self.rejected,
-            "too_few_points": self.too_few_points, "predictions": self.predictions,
-            "gyro_updates": self.gyro_updates, "keyframes": self.keyframes,
-            "loop_closures": self.loop_closures, "recovery_attempts": self.recovery_attempts, "relocalisations": self.relocalisations,
-            "icp_iterations_median": float(np.median(it)),
-        }
+        """Every count, and the median of ``icp_iterations`` in its place."""
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "icp_iterations"}
+        d["icp_iterations_median"] = float(np.median(self.icp_iterations)) if self.icp_iterations else 0.0
+        return d
 
 
 class Mapper:
@@ -136,11 +132,11 @@ class Mapper:
         self._last_log_odometry: Optional[np.ndarray] = None
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
-        # Loop closure (config.loop.enabled): every revolution's points and keyframe.
-        self._keyframe_revolution: List[int] = []  # revolution index of each keyframe
-        self._keyframe_scans: List[np.ndarray] = []  # its points in its sensor frame
+        # Loop closure (config.loop.enabled): every revolution's points in its sensor frame,
+        # and which revolutions became keyframes.
         self._revolution_points: List[np.ndarray] = []
-        self._revolution_keyframe: List[int] = []  # latest keyframe at each revolution, -1: none
+        self._keyframe_revolution: List[int] = []
+        self._held_motion: Optional[tuple] = None  # (v, omega) of the last encoder interval
         self._optimized: Optional[np.ndarray] = None
         self.loop_result = None
 
@@ -256,15 +252,18 @@ class Mapper:
         from .loops import close_loops
 
         c = self.config
-        if not c.loop.enabled or c.icp.mode != "scan_to_map" or not self._keyframe_scans:
+        if not c.loop.enabled or c.icp.mode != "scan_to_map" or not self._keyframe_revolution:
             return None
         corrected = self.corrected
-        est = corrected[np.asarray(self._keyframe_revolution, dtype=np.intp), 1:]
-        res = close_loops(est, self._keyframe_scans, c.loop)
+        kf = np.asarray(self._keyframe_revolution, dtype=np.intp)
+        est = corrected[kf, 1:]
+        res = close_loops(est, [self._revolution_points[r] for r in kf], c.loop)
         self.loop_result = res
         self.stats.loop_closures = len(res.closures)
         opt = corrected.copy()
-        for r, k in enumerate(self._revolution_keyframe):
+        # Each revolution's latest keyframe (-1 before the first).
+        latest = np.searchsorted(kf, np.arange(len(corrected)), side="right") - 1
+        for r, k in enumerate(latest):
             if k >= 0:
                 opt[r, 1:] = _compose(res.poses[k], _between(est[k], corrected[r, 1:]))
         self._optimized = opt
@@ -280,8 +279,9 @@ class Mapper:
         """Write the map and trajectories to ``out_dir``.
 
         Files: map.pgm + map.yaml (ROS map_server), map.png (the thesis's style),
-        trajectory_predicted.tum, trajectory_corrected.tum, trajectory_groundtruth.tum
-        (when ``groundtruth``, (M, 4) [t, x, y, theta], is given) and config.yaml.
+        trajectory_predicted.tum, trajectory_corrected.tum, trajectory_optimized.tum (after
+        :meth:`close_loops`), trajectory_groundtruth.tum (when ``groundtruth``, (M, 4)
+        [t, x, y, theta], is given) and config.yaml.
         Returns {name: path}.
         """
         from .evaluation import write_tum
@@ -292,16 +292,12 @@ class Mapper:
         files = {}
         self.grid.save(out / "map")
         files["map.pgm"], files["map.yaml"] = out / "map.pgm", out / "map.yaml"
-        write_tum(out / "trajectory_predicted.tum", self.predicted)
-        write_tum(out / "trajectory_corrected.tum", self.corrected)
-        files["trajectory_predicted.tum"] = out / "trajectory_predicted.tum"
-        files["trajectory_corrected.tum"] = out / "trajectory_corrected.tum"
-        if self._optimized is not None:
-            write_tum(out / "trajectory_optimized.tum", self._optimized)
-            files["trajectory_optimized.tum"] = out / "trajectory_optimized.tum"
-        if groundtruth is not None and len(groundtruth):
-            write_tum(out / "trajectory_groundtruth.tum", groundtruth)
-            files["trajectory_groundtruth.tum"] = out / "trajectory_groundtruth.tum"
+        trajectories = {"predicted": self.predicted, "corrected": self.corrected, "optimized": self._optimized,
+                        "groundtruth": groundtruth if groundtruth is not None and len(groundtruth) else None}
+        for name, traj in trajectories.items():
+            if traj is not None:
+                files[f"trajectory_{name}.tum"] = out / f"trajectory_{name}.tum"
+                write_tum(files[f"trajectory_{name}.tum"], traj)
         self.config.to_yaml(out / "config.yaml")
         files["config.yaml"] = out / "config.yaml"
         import matplotlib
@@ -380,8 +376,8 @@ class Mapper:
             self._gyro_t = [np.concatenate(self._gyro_t)[-20000:]]
             self._gyro_yaw = [np.concatenate(self._gyro_yaw)[-20000:]]
 
-    def _gyro_heading(self, t: float) -> Optional[float]:
-        """The gyro's heading at time t in the map frame (start heading + integrated yaw)."""
+    def _gyro_yaw_at(self, t: float) -> Optional[float]:
+        """The gyro's unwrapped yaw (rad since the start) at time t, None without a reading near t."""
         if not self._gyro_t:
             return None
         if len(self._gyro_t) > 1:
@@ -389,8 +385,13 @@ class Mapper:
             self._gyro_yaw = [np.concatenate(self._gyro_yaw)]
         gt, gy = self._gyro_t[0], self._gyro_yaw[0]
         if t < gt[0] - 0.05 or t > gt[-1] + 0.05:
-            return None  # no reading near t
-        return float(wrap_angle(self.start[2] + np.interp(t, gt, gy)))
+            return None
+        return float(np.interp(t, gt, gy))
+
+    def _gyro_heading(self, t: float) -> Optional[float]:
+        """The gyro's heading at time t in the map frame (start heading + integrated yaw)."""
+        yaw = self._gyro_yaw_at(t)
+        return None if yaw is None else float(wrap_angle(self.start[2] + yaw))
 
     def _take_lidar(self, lidar: LidarSamples) -> int:
         if len(lidar) == 0:
@@ -450,8 +451,6 @@ class Mapper:
                 self._predict(self._held_motion[0], self._held_motion[1], t - self._t)
             self._t = t
 
-    _held_motion: Optional[tuple] = None
-
     def _predict(self, v: float, w: float, dt: float) -> None:
         self.ekf.predict(v, w, dt)
         self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, v, w, dt))
@@ -464,19 +463,18 @@ class Mapper:
         a, b = self._gyro_yaw_at(t0), self._gyro_yaw_at(t1)
         if a is not None and b is not None:
             return (b - a) / (t1 - t0)
-        if len(self._corrected) >= 2:
-            (ta, *pa), (tb, *pb) = self._corrected[-2], self._corrected[-1]
-            if tb - ta > 1e-6:
-                return _wrap(pb[2] - pa[2]) / (tb - ta)
-        return None
+        last = self._last_increment()
+        return None if last is None else last[3][2] / (last[1] - last[0])
 
-    def _gyro_yaw_at(self, t: float) -> Optional[float]:
-        """The gyro's unwrapped yaw (rad) at time t, None without a reading near t."""
-        h = self._gyro_heading(t)
-        if h is None:
+    def _last_increment(self) -> Optional[tuple]:
+        """(t0 s, t1 s, pose at t1, increment from t0 to t1 in the frame at t0) of the
+        corrected trajectory's last step; None before two poses or for a zero interval."""
+        if len(self._corrected) < 2:
             return None
-        gt, gy = self._gyro_t[0], self._gyro_yaw[0]
-        return float(np.interp(t, gt, gy))
+        (t0, *a), (t1, *b) = self._corrected[-2], self._corrected[-1]
+        if t1 - t0 <= 1e-6:
+            return None
+        return t0, t1, b, _between(a, b)
 
     def _deskew(self, pts: np.ndarray, times: np.ndarray, t_end: float) -> np.ndarray:
         """Move each point into the sensor frame at t_end, assuming a constant velocity over
@@ -523,7 +521,6 @@ class Mapper:
             self.grid.insert(pose, pts)
         if c.loop.enabled and c.icp.mode == "scan_to_map":
             self._revolution_points.append(pts)
-            self._revolution_keyframe.append(len(self._keyframe_scans) - 1)
         self._predicted.append([t, *self._dead_reckoning])
         self._corrected.append([t, *pose])
         self._covariances.append(self.ekf.P)
@@ -618,7 +615,6 @@ class Mapper:
             self._keyframe_pose = pose
             if self.config.loop.enabled:
                 self._keyframe_revolution.append(len(self._corrected))  # this revolution's index
-                self._keyframe_scans.append(np.ascontiguousarray(pts))
             self._matcher = IcpMatcher(_core.voxel_downsample(np.concatenate(list(self._keyframes)), self.config.icp.voxel))
             self.stats.keyframes += 1
         return trusted
@@ -667,14 +663,13 @@ class Mapper:
         return best, best_ok, recovered
 
     def _constant_velocity_pose(self, t: float) -> Optional[np.ndarray]:
-        """The last corrected pose moved on by the last corrected increment, scaled to t."""
-        if len(self._corrected) < 2:
+        """The last corrected pose moved on by the last corrected increment, scaled to t
+        (None when t is more than five increments ahead)."""
+        last = self._last_increment()
+        if last is None or t - last[1] > 5.0 * (last[1] - last[0]):
             return None
-        (t0, *a), (t1, *b) = self._corrected[-2], self._corrected[-1]
-        if t1 - t0 <= 1e-6 or t - t1 > 5.0 * (t1 - t0):
-            return None
-        d = _between(a, b) * ((t - t1) / (t1 - t0))
-        return _compose(b, d)
+        t0, t1, pose, d = last
+        return _compose(pose, d * ((t - t1) / (t1 - t0)))
 
     def _is_keyframe(self, pose: np.ndarray) -> bool:
         i = self.config.icp
