@@ -59,6 +59,21 @@ def as_pose(value: Any, name: str) -> np.ndarray:
     return arr
 
 
+def as_poses(value: Any, name: str, rows: str = "N") -> np.ndarray:
+    """(N, 3) poses (x m, y m, theta rad) as C-contiguous float64; refuses NaN and inf.
+    ``rows`` names the row count in the message (e.g. "K" for keyframes)."""
+    arr = np.asarray(value)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape ({rows}, 3) (x m, y m, theta rad), got shape {arr.shape}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    finite = np.isfinite(arr).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"{name} must be finite (no NaN or inf): row {int(np.argmin(finite))} is not")
+    return arr
+
+
 def as_matrix(value: Any, name: str, shape: tuple[int, int]) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != shape:

@@ -29,7 +29,7 @@ import numpy as np
 from . import _core
 from .icp import IcpMatcher
 from .se2 import _between, _pose_of, pose_to_matrix
-from ._validate import as_points
+from ._validate import as_points, as_poses
 
 __all__ = ["LoopClosure", "LoopResult", "close_loops"]
 
@@ -86,11 +86,7 @@ def _inputs(poses, scans, cfg):
 
     if not isinstance(cfg, LoopConfig):
         raise TypeError(f"cfg must be a lidarmap.config.LoopConfig, got {type(cfg).__name__}")
-    est = np.asarray(poses, dtype=np.float64)
-    if est.ndim != 2 or est.shape[1] != 3:
-        raise ValueError(f"poses must have shape (K, 3) (x m, y m, theta rad), got shape {est.shape}")
-    if not np.isfinite(est).all():
-        raise ValueError("poses must be finite (no NaN or inf)")
+    est = as_poses(poses, "poses", "K")
     if isinstance(scans, np.ndarray) or len(scans) != len(est):
         raise ValueError(f"scans must hold one (N, 2) point set per pose: {len(scans)} for {len(est)} poses")
     return est, [as_points(s, f"scans[{k}]") for k, s in enumerate(scans)]

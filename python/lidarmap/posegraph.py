@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._validate import as_covariance, as_pose, as_vector, positive
+from ._validate import as_covariance, as_pose, as_poses, as_vector, positive
 
 __all__ = ["PoseGraph", "PoseGraphResult", "KERNELS"]
 
@@ -79,19 +79,6 @@ def _indices(value: Any, name: str, n: int) -> np.ndarray:
     if bad.any():
         raise ValueError(f"{name}[{int(np.argmax(bad))}] = {arr[bad][0]} is not a node (the graph has {n} nodes)")
     return np.ascontiguousarray(arr, dtype=np.int64)
-
-
-def _poses(value: Any, name: str) -> np.ndarray:
-    """(N, 3) poses (x m, y m, theta rad) as C-contiguous float64; refuses NaN and inf."""
-    arr = np.asarray(value)
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (N, 3) (x m, y m, theta rad), got shape {arr.shape}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} row {int(np.argmin(np.isfinite(arr).all(axis=1)))} has NaN or inf")
-    return arr
 
 
 def _informations(value: Any, name: str, m: int) -> np.ndarray:
@@ -147,7 +134,7 @@ class PoseGraph:
 
     def add_nodes(self, poses) -> np.ndarray:
         """Add one node per row of ``poses`` (N, 3) (m, m, rad); returns their indices."""
-        arr = _poses(poses, "poses")
+        arr = as_poses(poses, "poses")
         first = int(self._g.add_nodes(arr))
         return np.arange(first, first + len(arr))
 
@@ -203,7 +190,7 @@ class PoseGraph:
         the edges' indices."""
         n = self.num_nodes
         ii, jj = _indices(i, "i", n), _indices(j, "j", n)
-        zz = _poses(z, "z")
+        zz = as_poses(z, "z")
         if not len(ii) == len(jj) == len(zz):
             raise ValueError(f"i, j and z must have the same length, got {len(ii)}, {len(jj)} and {len(zz)}")
         same = ii == jj
