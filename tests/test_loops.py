@@ -60,7 +60,6 @@ def test_closures_are_refused_where_the_scan_does_not_constrain_every_direction(
 
 
 def test_close_loops_pulls_the_drifted_laps_onto_the_truth():
-    pytest.importorskip("lidarmap.posegraph")
     truth, est, scans = _two_laps()
     res = close_loops(est, scans, LoopConfig())
     before = np.hypot(*(est[:, :2] - truth[:, :2]).T).max()
