@@ -20,16 +20,12 @@ def thesis_b():
     return sc, sc.run(seed=0)
 
 
-def _truth(rec):
-    return np.stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta], axis=1)
-
-
 def test_default_preset_tracks_ground_truth_and_measures_boards(thesis_b):
     sc, rec = thesis_b
     m = Mapper(MapperConfig.preset("default"), start=sc.start)
     feed_recording(m, rec)
     assert m.stats.revolutions == len(m.corrected) >= 35
-    err = ate(m.corrected, _truth(rec), align=False, max_dt=0.05, interpolate=True).translation
+    err = ate(m.corrected, rec.truth.trajectory, align=False, max_dt=0.05, interpolate=True).translation
     assert err.max < 0.01  # turning in place: within 1 cm all the way
     from lidarmap.obstacles import map_obstacle_distances
 

@@ -48,7 +48,7 @@ def is_lidarmap_log(path: Union[str, Path]) -> bool:
 def _truth_of(rec: Recording) -> Optional[np.ndarray]:
     if len(rec.truth) == 0:
         return None
-    return np.stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta], axis=1)
+    return rec.truth.trajectory
 
 
 def feed_recording(mapper: Mapper, rec: Recording, *, chunk: float = 1.0, progress: bool = False) -> None:

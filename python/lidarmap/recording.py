@@ -211,6 +211,11 @@ class GroundTruth(_Stream):
         """(N, 3) array of (x, y, theta)."""
         return np.column_stack([self.x, self.y, self.theta])
 
+    @property
+    def trajectory(self) -> np.ndarray:
+        """(N, 4) rows [t s, x m, y m, theta rad], the layout lidarmap.evaluation takes."""
+        return np.column_stack([self.t, self.x, self.y, self.theta])
+
 
 #: The known streams by name, in the order a recording holds them.
 STREAMS: Dict[str, Type[_Stream]] = {
