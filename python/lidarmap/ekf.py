@@ -107,9 +107,7 @@ class EKF:
         """
         if H is None:
             zz = as_pose(z, "z")
-            RR = self._f.R if R is None else as_covariance(R, "R")
-            self._f.update_pose(zz, RR)
-            return self._f.nis
+            return self._update_pose(zz, self._f.R if R is None else as_covariance(R, "R"))
         HH = np.asarray(H, dtype=np.float64)
         if HH.ndim != 2 or HH.shape[1] != 3:
             raise ValueError(f"H must have shape (m, 3), got {HH.shape}")
