@@ -180,3 +180,11 @@ def test_voxel_downsample_against_numpy_and_bad_input():
         lidarmap.voxel_downsample(np.array([[0.0, np.nan]]), 0.1)
     with pytest.raises(ValueError, match=r"points must have shape \(N, 2\)"):
         lidarmap.voxel_downsample(np.zeros((4, 3)), 0.1)
+
+
+def test_every_public_name_is_reachable_from_the_package():
+    import lidarmap
+
+    for name in lidarmap.__all__:
+        assert getattr(lidarmap, name) is not None, name
+    assert lidarmap.loops.close_loops is not None  # a lazy submodule, as the README uses it

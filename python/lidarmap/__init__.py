@@ -29,7 +29,7 @@ from . import protocol, x4
 __version__ = "0.1.0"
 
 # Submodules imported on first use, so that ``import lidarmap`` stays light.
-_LAZY_SUBMODULES = ("evaluation", "figures", "io", "link", "obstacles", "sim", "tuning")
+_LAZY_SUBMODULES = ("evaluation", "figures", "io", "link", "loops", "obstacles", "sim", "tuning")
 
 
 def __getattr__(name: str):
@@ -61,6 +61,7 @@ __all__ = [
     "inverse",
     "io",
     "link",
+    "loops",
     "matrix_to_pose",
     "obstacles",
     "polar_to_cartesian",
@@ -68,8 +69,8 @@ __all__ = [
     "read_log",
     "sim",
     "transform_points",
-    "voxel_downsample",
     "tuning",
+    "voxel_downsample",
     "wrap_angle",
     "write_log",
     "X4Decoder",
