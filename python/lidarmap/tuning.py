@@ -112,21 +112,17 @@ def _scalar(name: str):
     return get, put
 
 
-def _parameter(name: str, unit: str, bounds: Tuple[float, float], accessors) -> Parameter:
-    return Parameter(name, unit, bounds, *accessors)
-
-
 PARAMETERS: Dict[str, Parameter] = {p.name: p for p in (
-    _parameter("q_xy", "m^2/s", (1e-9, 1e-1), _diag("Q", (0, 1))),
-    _parameter("q_x", "m^2/s", (1e-9, 1e-1), _diag("Q", (0,))),
-    _parameter("q_y", "m^2/s", (1e-9, 1e-1), _diag("Q", (1,))),
-    _parameter("q_theta", "rad^2/s", (1e-9, 1e0), _diag("Q", (2,))),
-    _parameter("r_xy", "m^2", (1e-8, 1e-1), _diag("R", (0, 1), fixed_r=True)),
-    _parameter("r_x", "m^2", (1e-8, 1e-1), _diag("R", (0,), fixed_r=True)),
-    _parameter("r_y", "m^2", (1e-8, 1e-1), _diag("R", (1,), fixed_r=True)),
-    _parameter("r_theta", "rad^2", (1e-8, 1e0), _diag("R", (2,), fixed_r=True)),
-    _parameter("gyro_variance", "rad^2", (1e-8, 1e0), _scalar("gyro_variance")),
-    _parameter("icp_covariance_scale", "1", (1e-2, 1e4), _scalar("icp_covariance_scale")),
+    Parameter("q_xy", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0, 1))),
+    Parameter("q_x", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0,))),
+    Parameter("q_y", "m^2/s", (1e-9, 1e-1), *_diag("Q", (1,))),
+    Parameter("q_theta", "rad^2/s", (1e-9, 1e0), *_diag("Q", (2,))),
+    Parameter("r_xy", "m^2", (1e-8, 1e-1), *_diag("R", (0, 1), fixed_r=True)),
+    Parameter("r_x", "m^2", (1e-8, 1e-1), *_diag("R", (0,), fixed_r=True)),
+    Parameter("r_y", "m^2", (1e-8, 1e-1), *_diag("R", (1,), fixed_r=True)),
+    Parameter("r_theta", "rad^2", (1e-8, 1e0), *_diag("R", (2,), fixed_r=True)),
+    Parameter("gyro_variance", "rad^2", (1e-8, 1e0), *_scalar("gyro_variance")),
+    Parameter("icp_covariance_scale", "1", (1e-2, 1e4), *_scalar("icp_covariance_scale")),
 )}
 
 #: What :func:`tune` searches unless told otherwise (``gyro_variance`` only when the base
