@@ -152,13 +152,6 @@ class ScenarioResult:
     tuned_on: List[int] = field(default_factory=list)
 
 
-def _map(config: MapperConfig, recording: Recording, start) -> Mapper:
-    m = Mapper(config, start=start)
-    m.feed(recording)
-    m.finish()
-    return m
-
-
 def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None, tuned: Optional[MapperConfig] = None,
               tune_seeds: Sequence[int] = (), tune_budget: float = 30.0, tune_evals: int = 60,
               window: float = 0.15, progress: bool = False) -> ScenarioResult:
@@ -170,7 +163,7 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
     :func:`lidarmap.obstacles.map_obstacle_distances`.
     """
     from .sim import load_scenario
-    from .tuning import ate_against_truth, runs_from_scenario, tune
+    from .tuning import TuningRun, ate_against_truth, run_mapper, runs_from_scenario, tune
 
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
@@ -184,10 +177,11 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
         runs = runs_from_scenario(scenario, tuned_on, duration)
         tuned = tune(runs, budget=tune_budget, max_evals=tune_evals, progress=progress).config
     configs = configurations(scenario, tuned)
-    gt = np.column_stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta])
+    run = TuningRun(rec, f"{scenario} seed {int(seed)}")  # the truth as (N, 4), mapped from its first pose
+    gt = run.groundtruth
     mids = sc.world.landmark_midpoints(sc.sensor_start)
-    mappers = {k: _map(c, rec, sc.start) for k, c in configs.items()}
-    still = _map(configs["published"], rec.between(0.0, standing_still_until(rec)), sc.start)
+    mappers = {k: run_mapper(c, run) for k, c in configs.items()}
+    still = run_mapper(configs["published"], TuningRun(rec.between(0.0, standing_still_until(rec))))
     measure = lambda grid: map_obstacle_distances(grid, sc.sensor_start, mids, window=window)  # noqa: E731
     return ScenarioResult(
         scenario=scenario, seed=int(seed), configs=configs, mappers=mappers, still=still, groundtruth=gt,
