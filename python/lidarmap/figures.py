@@ -69,13 +69,15 @@ __all__ = [
 
 _MM2 = 1e-6  # m^2 per mm^2
 
-#: The thesis's scenarios: figure numbers, table number, and its Tables 2-3
-#: {board: (measured by hand mm, from the map mm)} with the MAE it reported (mm).
+#: The thesis's scenarios: figure numbers, table number, its Tables 2-3
+#: {board: (measured by hand mm, from the map mm)} with the MAE it reported (mm), and the
+#: view ((x_min, x_max), (y_min, y_max)) m of the side-by-side comparison.
 SCENARIOS = {
     "thesis-a": {"letter": "a", "figures": (21, 22, 23), "table": 2, "mae_mm": 24.67,
-                 "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)}},
+                 "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)}, "view": ((-1.2, 2.0), (-1.0, 1.0))},
     "thesis-b": {"letter": "b", "figures": (25, 26, 27), "table": 3, "mae_mm": 16.00,
-                 "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)}},
+                 "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)},
+                 "view": ((-1.2, 1.2), (-1.0, 1.0))},
 }
 
 #: Configuration keys and their labels, in the order they are drawn and tabled.
@@ -241,8 +243,8 @@ def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 
         plot_map(m.grid, m.predicted, m.corrected, groundtruth=gt, ax=ax, colorbar=False,
                  title=f"{CONFIGURATIONS[key]}\nATE {result.ate_m[key] * 1000:.1f} mm")
         ax.title.set_fontsize(9)
-        ax.set_xlim(-1.2, 2.0 if result.scenario == "thesis-a" else 1.2)
-        ax.set_ylim(-1.0, 1.0)
+        ax.set_xlim(*s["view"][0])
+        ax.set_ylim(*s["view"][1])
     fig.suptitle(f"Scenario {letter} (seed {result.seed}): the same run, mapped by each configuration")
     name = f"scenario_{s['letter']}_configurations.png"
     fig.savefig(out / name, dpi=dpi)
