@@ -22,6 +22,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 import lidarmap
+from lidarmap.se2 import wrap_angle
 
 N_NODES, N_LOOPS = 1000, 2001
 SIGMA_ODO = np.array([0.005, 0.005, 0.01])
@@ -29,15 +30,11 @@ SIGMA_LOOP = np.array([0.002, 0.002, 0.001])
 TOLERANCE = 1e-9
 
 
-def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """inverse(a) * b for rows of poses."""
     d = b[:, :2] - a[:, :2]
     c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], wrap(b[:, 2] - a[:, 2])])
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], wrap_angle(b[:, 2] - a[:, 2])])
 
 
 def make_graph(rng: np.random.Generator):
@@ -48,9 +45,9 @@ def make_graph(rng: np.random.Generator):
     heading = edge * np.pi / 2
     corners = np.array([[0, 0], [side, 0], [side, side], [0, side]], dtype=float)
     truth = np.column_stack([corners[edge] + (s - edge * side)[:, None] * np.column_stack([np.cos(heading), np.sin(heading)]),
-                             wrap(heading)])
+                             wrap_angle(heading)])
     d = np.linalg.norm(truth[:, None, :2] - truth[None, :, :2], axis=2)
-    same = np.abs(wrap(truth[:, None, 2] - truth[None, :, 2])) < 0.1
+    same = np.abs(wrap_angle(truth[:, None, 2] - truth[None, :, 2])) < 0.1
     later = np.arange(N_NODES)[None, :] > np.arange(N_NODES)[:, None] + 30
     li, lj = np.nonzero((d < 0.13) & same & later)
     pick = rng.choice(len(li), N_LOOPS, replace=False)
@@ -72,7 +69,7 @@ def errors_and_jacobians(x, i, j, z):
     cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
     dt = x[j, :2] - x[i, :2]
     u = np.column_stack([ci * dt[:, 0] + si * dt[:, 1], -si * dt[:, 0] + ci * dt[:, 1]]) - z[:, :2]
-    e = np.column_stack([cz * u[:, 0] + sz * u[:, 1], -sz * u[:, 0] + cz * u[:, 1], wrap(x[j, 2] - x[i, 2] - z[:, 2])])
+    e = np.column_stack([cz * u[:, 0] + sz * u[:, 1], -sz * u[:, 0] + cz * u[:, 1], wrap_angle(x[j, 2] - x[i, 2] - z[:, 2])])
     RzT = np.stack([np.stack([cz, sz], -1), np.stack([-sz, cz], -1)], 1)
     RiT = np.stack([np.stack([ci, si], -1), np.stack([-si, ci], -1)], 1)
     dRiT = np.stack([np.stack([-si, ci], -1), np.stack([-ci, -si], -1)], 1)
@@ -119,7 +116,7 @@ def numpy_gauss_newton(x0, i, j, z, info, max_iterations=20):
         H = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n)).tocsc()
         dx = spsolve(H, -g)
         x[1:] += dx.reshape(-1, 3)
-        x[1:, 2] = wrap(x[1:, 2])
+        x[1:, 2] = wrap_angle(x[1:, 2])
         new = chi2(x)
         done = (cost - new) < TOLERANCE * cost
         cost = new
