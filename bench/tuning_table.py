@@ -63,6 +63,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
 
     tuning_runs = runs_from_scenario("office-loop", [args.tune_seed], args.duration)
+    on_tuning = {}  # {label: ATE on the tuning run, m} that the search already measured
     if args.tuned:
         tuned = MapperConfig.from_yaml(args.tuned)
         print(f"tuned configuration from {args.tuned}")
@@ -74,6 +75,7 @@ def main() -> None:
         print(result.summary())
         print(f"tuning took {time.perf_counter() - t0:.0f} s")
         tuned.to_yaml(out / "tuned_office.yaml")
+        on_tuning = {"lidarmap default preset": result.start.ate, "lidarmap tuned": result.best.ate}
 
     configs = {
         "thesis gains A (balanced), thesis observation": thesis_gains_on_default("thesis-a"),
@@ -86,9 +88,9 @@ def main() -> None:
     rows = []
     for label, cfg in configs.items():
         t0 = time.perf_counter()
-        on_tuning = evaluate_config(cfg, tuning_runs).ate
+        on_tuning_ate = on_tuning[label] if label in on_tuning else evaluate_config(cfg, tuning_runs).ate
         ev = evaluate_config(cfg, held)
-        rows.append([label, on_tuning, *ev.ates, ev.ate, ev.nees_ratio, ev.nis_ratio])
+        rows.append([label, on_tuning_ate, *ev.ates, ev.ate, ev.nees_ratio, ev.nis_ratio])
         print(f"{label}: held-out mean ATE {ev.ate:.4f} m ({time.perf_counter() - t0:.0f} s)", flush=True)
 
     e = tuned.ekf
