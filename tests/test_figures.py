@@ -32,11 +32,22 @@ def figures_dir(tmp_path_factory):
 
 
 def test_writes_the_six_figures_and_both_tables(figures_dir):
+    from matplotlib.image import imread
+
     for name in SIX + ["scenario_a_configurations.png", "scenario_b_configurations.png"]:
         data = (figures_dir / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000, name
     for stem in ("table2_scenario_a", "table3_scenario_b", "configurations"):
         assert (figures_dir / f"{stem}.csv").is_file() and (figures_dir / f"{stem}.md").is_file()
+    # Each figure shows its own content: the standing-still map, the predicted and the corrected
+    # trajectory differ pixel by pixel, and the comparison has one panel per configuration.
+    for letter in "ab":
+        images = [imread(figures_dir / name) for name in SIX if f"_scenario_{letter}_" in name]
+        for i in range(3):
+            for j in range(i):
+                assert images[i].shape != images[j].shape or np.abs(images[i] - images[j]).max() > 0.1
+        side = imread(figures_dir / f"scenario_{letter}_configurations.png")
+        assert side.shape[1] / side.shape[0] > 0.75 * len(CONFIGURATIONS) * 4.0 / 3.6  # figsize (4 n, 3.6)
 
 
 def read_csv(path):
@@ -68,12 +79,33 @@ def test_tables_hold_the_thesis_numbers_and_ours(figures_dir, scenario, stem):
 
 
 def test_configurations_table_has_an_ate_per_configuration(figures_dir):
+    from lidarmap.evaluation import ate
+    from lidarmap.mapper import Mapper
+    from lidarmap.sim import load_scenario
+
     rows = read_csv(figures_dir / "configurations.csv")
     assert len(rows) == 2 * len(CONFIGURATIONS)
     for r in rows:
         assert 0.0 <= float(r["ate_corrected_m"]) < 1.0 and 0.0 <= float(r["ate_predicted_m"]) < 1.0
     bug = [r for r in rows if r["configuration"] == CONFIGURATIONS["published"]]
     assert all("bug" in r["observation"] for r in bug)
+    by = {(r["scenario"], r["configuration"]): r for r in rows}
+    for scenario in SCENARIOS:
+        # The given tuned configuration is the default preset: its row is the default's.
+        tuned, default = by[scenario, CONFIGURATIONS["tuned"]], by[scenario, CONFIGURATIONS["default"]]
+        for col in ("ate_corrected_m", "ate_predicted_m", "mae_after_run_mm"):
+            assert tuned[col] == default[col]
+        # The published program's ATE, mapped and measured independently (lidarmap.evaluation.ate
+        # with the truth's nearest sample, 100 Hz: within 5 ms).
+        sc = load_scenario(scenario)
+        rec = sc.run(seed=0).between(0.0, 3.5)
+        m = Mapper(configurations(scenario)["published"], start=sc.start)
+        m.feed(rec)
+        m.finish()
+        truth = np.column_stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta])
+        expected = ate(m.corrected, truth, max_dt=0.006).translation.rmse
+        assert float(by[scenario, CONFIGURATIONS["published"]]["ate_corrected_m"]) == pytest.approx(
+            expected, rel=0.05, abs=1e-4)
 
 
 def test_configurations_are_the_thesis_gains_in_si():

@@ -7,6 +7,7 @@ notebooks' own cells, so their outputs are checked here.
 """
 from __future__ import annotations
 
+import csv
 import os
 import re
 from pathlib import Path
@@ -63,6 +64,17 @@ def test_thesis_notebook_regenerates_the_figures_and_tables(tmp_path):
     for name in ("fig21_scenario_a_standing_still.png", "fig27_scenario_b_corrected.png", "table2_scenario_a.md",
                  "table3_scenario_b.csv", "configurations.md"):
         assert (out / name).is_file(), name
+    # The tables hold the boards' hand-measured distances, and without TUNE no tuned configuration.
+    from lidarmap.figures import CONFIGURATIONS, SCENARIOS
+
+    for scenario, stem in (("thesis-a", "table2_scenario_a"), ("thesis-b", "table3_scenario_b")):
+        with open(out / f"{stem}.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        hand = {k: v[0] for k, v in SCENARIOS[scenario]["rows"].items()}
+        assert {r["obstacle"]: float(r["true_mm"]) for r in rows[:-1]} == pytest.approx(hand, abs=0.05)
+    with open(out / "configurations.csv", newline="") as fh:
+        labels = [r["configuration"] for r in csv.DictReader(fh)]
+    assert labels == [CONFIGURATIONS[k] for k in ("published", "fixed", "default")] * 2
 
 
 @pytest.mark.parametrize("name", ["ekf_tuning.ipynb", "thesis.ipynb"])

@@ -153,8 +153,17 @@ def test_bad_runs():
 
 
 def test_every_parameter_has_sane_bounds():
+    base = MapperConfig.preset("default")
     for p in PARAMETERS.values():
         assert 0 < p.bounds[0] < p.bounds[1] and p.unit
+        # Written and read back through the config: the value lands in its EKF field.
+        v = math.sqrt(p.bounds[0] * p.bounds[1])
+        c = apply_values(base, {p.name: v})
+        assert parameter_values(c, [p.name]) == {p.name: v}
+        assert c.ekf.r_from_icp == (not p.name.startswith("r_"))
+    c = apply_values(base, {"q_y": 3e-5, "r_x": 4e-6, "icp_covariance_scale": 2.5})
+    assert c.ekf.Q == [base.ekf.Q[0], 3e-5, base.ekf.Q[2]] and c.ekf.R == [4e-6, *base.ekf.R[1:]]
+    assert c.ekf.icp_covariance_scale == 2.5
 
 
 # ------------------------------------------------------------------ the command
