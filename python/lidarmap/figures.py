@@ -69,13 +69,15 @@ __all__ = [
 
 _MM2 = 1e-6  # m^2 per mm^2
 
-#: The thesis's scenarios: figure numbers, table number, and its Tables 2-3
-#: {board: (measured by hand mm, from the map mm)} with the MAE it reported (mm).
+#: The thesis's scenarios: figure numbers, table number, its Tables 2-3
+#: {board: (measured by hand mm, from the map mm)} with the MAE it reported (mm), and the
+#: view ((x_min, x_max), (y_min, y_max)) m of the side-by-side comparison.
 SCENARIOS = {
     "thesis-a": {"letter": "a", "figures": (21, 22, 23), "table": 2, "mae_mm": 24.67,
-                 "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)}},
+                 "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)}, "view": ((-1.2, 2.0), (-1.0, 1.0))},
     "thesis-b": {"letter": "b", "figures": (25, 26, 27), "table": 3, "mae_mm": 16.00,
-                 "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)}},
+                 "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)},
+                 "view": ((-1.2, 1.2), (-1.0, 1.0))},
 }
 
 #: Configuration keys and their labels, in the order they are drawn and tabled.
@@ -152,13 +154,6 @@ class ScenarioResult:
     tuned_on: List[int] = field(default_factory=list)
 
 
-def _map(config: MapperConfig, recording: Recording, start) -> Mapper:
-    m = Mapper(config, start=start)
-    m.feed(recording)
-    m.finish()
-    return m
-
-
 def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None, tuned: Optional[MapperConfig] = None,
               tune_seeds: Sequence[int] = (), tune_budget: float = 30.0, tune_evals: int = 60,
               window: float = 0.15, progress: bool = False) -> ScenarioResult:
@@ -170,7 +165,7 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
     :func:`lidarmap.obstacles.map_obstacle_distances`.
     """
     from .sim import load_scenario
-    from .tuning import ate_against_truth, runs_from_scenario, tune
+    from .tuning import TuningRun, ate_against_truth, run_mapper, runs_from_scenario, tune
 
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
@@ -184,10 +179,11 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
         runs = runs_from_scenario(scenario, tuned_on, duration)
         tuned = tune(runs, budget=tune_budget, max_evals=tune_evals, progress=progress).config
     configs = configurations(scenario, tuned)
-    gt = np.column_stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta])
+    run = TuningRun(rec, f"{scenario} seed {int(seed)}")  # the truth as (N, 4), mapped from its first pose
+    gt = run.groundtruth
     mids = sc.world.landmark_midpoints(sc.sensor_start)
-    mappers = {k: _map(c, rec, sc.start) for k, c in configs.items()}
-    still = _map(configs["published"], rec.between(0.0, standing_still_until(rec)), sc.start)
+    mappers = {k: run_mapper(c, run) for k, c in configs.items()}
+    still = run_mapper(configs["published"], TuningRun(rec.between(0.0, standing_still_until(rec))))
     measure = lambda grid: map_obstacle_distances(grid, sc.sensor_start, mids, window=window)  # noqa: E731
     return ScenarioResult(
         scenario=scenario, seed=int(seed), configs=configs, mappers=mappers, still=still, groundtruth=gt,
@@ -247,8 +243,8 @@ def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 
         plot_map(m.grid, m.predicted, m.corrected, groundtruth=gt, ax=ax, colorbar=False,
                  title=f"{CONFIGURATIONS[key]}\nATE {result.ate_m[key] * 1000:.1f} mm")
         ax.title.set_fontsize(9)
-        ax.set_xlim(-1.2, 2.0 if result.scenario == "thesis-a" else 1.2)
-        ax.set_ylim(-1.0, 1.0)
+        ax.set_xlim(*s["view"][0])
+        ax.set_ylim(*s["view"][1])
     fig.suptitle(f"Scenario {letter} (seed {result.seed}): the same run, mapped by each configuration")
     name = f"scenario_{s['letter']}_configurations.png"
     fig.savefig(out / name, dpi=dpi)
