@@ -177,8 +177,7 @@ class TuningRun:
             raise ValueError(f"{self.name or 'recording'}: needs a ground-truth ('truth') stream of at least 2 poses")
         if len(self.recording.lidar) == 0:
             raise ValueError(f"{self.name or 'recording'}: has no LiDAR samples")
-        tr = self.recording.truth
-        self.groundtruth = np.column_stack([tr.t, tr.x, tr.y, tr.theta])
+        self.groundtruth = self.recording.truth.trajectory
         self.start = self.groundtruth[0, 1:4].copy()
 
 
