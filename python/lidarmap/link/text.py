@@ -12,10 +12,11 @@ bearing = -angle (mod 2 pi).
 """
 from __future__ import annotations
 
-import math
 from typing import List, Tuple
 
 import numpy as np
+
+from ..sim.sensors import wrap_2pi
 
 __all__ = [
     "MAX_LINE",
@@ -27,7 +28,6 @@ __all__ = [
     "x4_to_bearing",
 ]
 
-_TWO_PI = 2.0 * math.pi
 #: Longest sample line accepted, bytes without the newline; the longest valid one,
 #: "359.98438,16383.75000,360.00000", has 31.
 MAX_LINE = 64
@@ -36,19 +36,14 @@ TEXT_MAX_DISTANCE_MM = 1000.0
 _MAX_DISTANCE_MM = 65535 / 4.0  # the X4's distance field ends here
 
 
-def _wrap_2pi(a: np.ndarray) -> np.ndarray:
-    r = np.mod(a, _TWO_PI)
-    return np.where(r >= _TWO_PI, 0.0, r)
-
-
 def x4_to_bearing(angle: np.ndarray) -> np.ndarray:
     """The X4's clockwise angle (rad) as a counter-clockwise bearing in [0, 2 pi) (rad)."""
-    return _wrap_2pi(-np.asarray(angle, dtype=np.float64))
+    return wrap_2pi(-np.asarray(angle, dtype=np.float64))
 
 
 def bearing_to_x4(bearing: np.ndarray) -> np.ndarray:
     """A counter-clockwise bearing (rad) as the X4's clockwise angle in [0, 2 pi) (rad)."""
-    return _wrap_2pi(-np.asarray(bearing, dtype=np.float64))
+    return wrap_2pi(-np.asarray(bearing, dtype=np.float64))
 
 
 def command_line(code: int) -> bytes:
