@@ -14,7 +14,7 @@ from _link_helpers import FakeRobot, collect, wait_until
 from lidarmap import protocol as proto
 from lidarmap.link import RobotLink, SimRobotServer, TextLineParser, bearing_to_x4, parse_address, x4_to_bearing
 from lidarmap.link.server import CommandLineParser
-from lidarmap.link.text import MAX_LINE, format_sample_lines
+from lidarmap.link.text import MAX_LINE, command_line, format_sample_lines
 from lidarmap.log import read_log
 from lidarmap.recording import Recording
 from lidarmap.sim import load_scenario
@@ -112,6 +112,10 @@ def test_bad_arguments_are_refused_with_clear_errors():
         SimRobotServer(load_scenario("thesis-a").simulator(0), protocol="udp")
     with pytest.raises(TypeError, match="Simulator"):
         SimRobotServer("thesis-a")
+    assert [command_line(c) for c in (0, 4, np.int64(2))] == [b"0\n", b"4\n", b"2\n"]
+    for code in (5, -1, True, 1.0, "1"):
+        with pytest.raises(ValueError, match="code must be 0"):
+            command_line(code)
 
 
 def test_no_robot_is_a_connection_error(tmp_path):
@@ -225,6 +229,11 @@ def test_commands_in_text_mode_are_repeated_as_heartbeats():
             assert wait_until(lambda: not server.moving, 1.0)
             with pytest.raises(ValueError, match="framed protocol"):
                 link.drive(0.1, 0.0)
+            n_sent = link.stats()["commands_sent"]
+            for code in (5, True, 1.5):
+                with pytest.raises(ValueError, match="code must be 0"):
+                    link.command(code)
+            assert link.stats()["commands_sent"] == n_sent  # refused before anything was sent
     assert moving and 8 <= n <= 13  # the line once, then again every 100 ms
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from .. import protocol as proto
 from ..recording import VELOCITY_COMMAND, Commands, Recording
 from ._outbox import PUBLISH_INTERVAL, Outbox, Streams
-from .text import TextLineParser, command_line, x4_to_bearing
+from .text import TextLineParser, command_code, command_line, x4_to_bearing
 
 __all__ = ["LinkClosed", "RobotLink", "parse_address"]
 
@@ -289,9 +289,7 @@ class RobotLink:
         (text) every 100 ms until the next command; the robot's watchdog stops it 500 ms
         after they stop. Returns False when the robot is not connected (nothing was sent).
         """
-        if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
-            raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
-        code = int(code)
+        code = command_code(code)
         v, omega = self._robot.command_velocity(code)
         return self._send_command(("discrete", (code,)), code, v, omega)
 

@@ -23,6 +23,7 @@ __all__ = [
     "TEXT_MAX_DISTANCE_MM",
     "TextLineParser",
     "bearing_to_x4",
+    "command_code",
     "command_line",
     "format_sample_lines",
     "x4_to_bearing",
@@ -46,11 +47,16 @@ def bearing_to_x4(bearing: np.ndarray) -> np.ndarray:
     return wrap_2pi(-np.asarray(bearing, dtype=np.float64))
 
 
-def command_line(code: int) -> bytes:
-    """The text command line of a thesis command 0..4, as the original PC program sends it."""
+def command_code(code: int) -> int:
+    """``code`` as a thesis command 0..4 (int); a ValueError naming it otherwise."""
     if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
         raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
-    return b"%d\n" % int(code)
+    return int(code)
+
+
+def command_line(code: int) -> bytes:
+    """The text command line of a thesis command 0..4, as the original PC program sends it."""
+    return b"%d\n" % command_code(code)
 
 
 def format_sample_lines(angle_deg: np.ndarray, distance_mm: np.ndarray, yaw_deg: np.ndarray, *,
