@@ -23,9 +23,6 @@ class Streams:
         self.gyro: List[Tuple[np.ndarray, ...]] = []       # t, rate, yaw
         self.encoders: List[Tuple[np.ndarray, ...]] = []   # t, left, right
 
-    def __bool__(self) -> bool:
-        return bool(self.lidar or self.gyro or self.encoders)
-
     def samples(self) -> int:
         """LiDAR samples held."""
         return sum(len(p[0]) for p in self.lidar)
