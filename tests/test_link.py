@@ -108,8 +108,17 @@ def test_bad_arguments_are_refused_with_clear_errors():
         RobotLink("127.0.0.1", 80, key=b"x" * 65)
     with pytest.raises(ValueError, match="backoff"):
         RobotLink("127.0.0.1", 80, backoff=(1.0, 0.5))
+    for name, bad, error in (("connect_timeout", 0.0, ValueError), ("detect_timeout", "1", TypeError),
+                             ("ping_interval", math.inf, ValueError)):
+        with pytest.raises(error, match=name):
+            RobotLink("127.0.0.1", 80, **{name: bad})
+    sim = load_scenario("thesis-a").simulator(0)
     with pytest.raises(ValueError, match="protocol"):
-        SimRobotServer(load_scenario("thesis-a").simulator(0), protocol="udp")
+        SimRobotServer(sim, protocol="udp")
+    for name, bad, error in (("rate", 0, ValueError), ("watchdog", -0.5, ValueError), ("tick", math.nan, ValueError),
+                             ("tick", None, TypeError)):
+        with pytest.raises(error, match=name):
+            SimRobotServer(sim, **{name: bad})
     with pytest.raises(TypeError, match="Simulator"):
         SimRobotServer("thesis-a")
     assert [command_line(c) for c in (0, 4, np.int64(2))] == [b"0\n", b"4\n", b"2\n"]

@@ -234,6 +234,12 @@ def test_x4_serial_source_decodes_packets_from_a_pty(tmp_path):
     assert read_log(tmp_path / "x4.lmlog").equals(got, meta=False)
 
 
+def test_bad_sample_rate_is_refused_before_the_port_is_opened():
+    for bad, error in ((0.0, ValueError), (float("inf"), ValueError), ("5000", TypeError)):
+        with pytest.raises(error, match="sample_rate"):
+            X4Serial("/dev/no-such-port", sample_rate=bad)
+
+
 def test_missing_pyserial_is_a_clear_message(monkeypatch):
     monkeypatch.setitem(sys.modules, "serial", None)
     with pytest.raises(ImportError, match=r"pip install 'lidarmap\[serial\]'"):

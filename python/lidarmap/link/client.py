@@ -27,6 +27,7 @@ from typing import Any, Deque, Dict, List, Optional, Tuple, Union
 import numpy as np
 
 from .. import protocol as proto
+from .._validate import positive
 from ..recording import VELOCITY_COMMAND, Commands, Recording
 from ._outbox import PUBLISH_INTERVAL, Outbox, Streams
 from .text import TextLineParser, command_code, command_line, x4_to_bearing
@@ -144,10 +145,6 @@ class RobotLink:
             raise ValueError(f"backoff must be (first delay, longest delay) in s, got {backoff!r}") from None
         if not (0 < b0 <= b1 and math.isfinite(b1)):
             raise ValueError(f"backoff must satisfy 0 < first <= longest (s), got {backoff!r}")
-        for name, value in (("connect_timeout", connect_timeout), ("detect_timeout", detect_timeout),
-                            ("ping_interval", ping_interval)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
-                raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
         if robot is None:
             from ..sim.robot import RobotParams
 
@@ -156,9 +153,9 @@ class RobotLink:
         self.host, self.port, self.requested_protocol = host, port, protocol
         self._reconnect = bool(reconnect)
         self._backoff = (b0, b1)
-        self._connect_timeout = float(connect_timeout)
-        self._detect_timeout = float(detect_timeout)
-        self._ping_interval = float(ping_interval)
+        self._connect_timeout = positive(connect_timeout, "connect_timeout", "s")
+        self._detect_timeout = positive(detect_timeout, "detect_timeout", "s")
+        self._ping_interval = positive(ping_interval, "ping_interval", "s")
         self._t0 = time.monotonic()
 
         self.meta: Dict[str, Any] = {

@@ -35,6 +35,7 @@ from typing import Any, Dict, List, Optional, Union
 import numpy as np
 
 from .. import protocol as proto
+from .._validate import positive
 from ..odometry import rpm_from_pulses
 from ..recording import Recording
 from ..sim import Simulator
@@ -121,12 +122,10 @@ class SimRobotServer:
             raise ValueError(f"protocol must be 'text' or 'framed', got {protocol!r}")
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
             raise ValueError(f"port must be a whole number 0-65535 (0: any free port), got {port!r}")
-        for name, value in (("rate", rate), ("watchdog", watchdog), ("tick", tick)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
         self.sim = simulator
         self.host, self._requested_port, self.protocol = host, port, protocol
-        self.rate, self.watchdog, self.tick = float(rate), float(watchdog), float(tick)
+        self.rate = positive(rate, "rate", "simulated s per s")
+        self.watchdog, self.tick = positive(watchdog, "watchdog", "s"), positive(tick, "tick", "s")
         self.key = _key_bytes(key)
         self.history: Optional[List[Recording]] = [] if keep else None
         self._guard = proto.CommandGuard(self.key)

@@ -18,6 +18,7 @@ from typing import Any, Dict, Optional, Union
 
 import numpy as np
 
+from .._validate import positive
 from ..recording import Recording
 from ..x4 import X4_BAUD, X4_START_SCAN, X4_STOP, X4Decoder
 from ._outbox import PUBLISH_INTERVAL, Outbox
@@ -54,9 +55,7 @@ class X4Serial:
 
     def __init__(self, port: str, *, baudrate: int = X4_BAUD, record: Union[None, str, Path] = None,
                  overwrite: bool = False, sample_rate: float = 5000.0, meta: Optional[Dict[str, Any]] = None):
-        if isinstance(sample_rate, bool) or not isinstance(sample_rate, (int, float)) or not sample_rate > 0:
-            raise ValueError(f"sample_rate must be a positive number of samples/s, got {sample_rate!r}")
-        self._interval = 1.0 / float(sample_rate)
+        self._interval = 1.0 / positive(sample_rate, "sample_rate", "samples/s")
         self._serial = open_serial(port, baudrate)
         self.meta: Dict[str, Any] = {"source": "lidarmap.link.x4serial", "port": str(port), "baudrate": baudrate,
                                      "time_base": "arrival, s of the host's monotonic clock since the port opened",
