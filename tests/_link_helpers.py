@@ -3,6 +3,7 @@ import socket
 import threading
 import time
 
+from lidarmap.link import RobotLink
 from lidarmap.recording import Recording
 
 
@@ -80,3 +81,15 @@ class FakeRobot:
         assert not self._thread.is_alive(), "the fake robot's script did not finish"
         if self.error is not None:
             raise self.error
+
+
+def replay_to_link(script, protocol, samples, timeout=3.0):
+    """A RobotLink (no reconnection) to a FakeRobot running ``script`` once: collects until
+    ``samples`` LiDAR samples arrived, then waits for the robot to hang up. Returns the
+    recording and the link's stats after the disconnection."""
+    robot = FakeRobot(script)
+    with RobotLink("127.0.0.1", robot.port, protocol=protocol, reconnect=False) as link:
+        got = collect(link, timeout, until=lambda r: len(r.lidar) >= samples)
+        robot.join()
+        assert wait_until(lambda: not link.connected, 2.0)
+        return got, link.stats()

@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
-from _link_helpers import FakeRobot, collect, wait_until
+from _link_helpers import FakeRobot, collect, replay_to_link, wait_until
 from lidarmap import protocol as proto
 from lidarmap.link import RobotLink, SimRobotServer, TextLineParser, bearing_to_x4, parse_address, x4_to_bearing
 from lidarmap.link.server import CommandLineParser
@@ -291,12 +291,7 @@ def test_garbage_bad_crc_oversized_and_truncated_frames():
         sock.sendall(frames[3][11:] + garbage + frames[4] + truncated)
         time.sleep(0.1)
 
-    robot = FakeRobot(script)
-    with RobotLink("127.0.0.1", robot.port, protocol="framed", reconnect=False) as link:
-        got = collect(link, 3.0, until=lambda r: len(r.lidar) >= 120)
-        robot.join()
-        assert wait_until(lambda: not link.connected, 2.0)
-        s = link.stats()
+    got, s = replay_to_link(script, "framed", 120)
     np.testing.assert_allclose(got.lidar.range, np.concatenate([expected[k] for k in (0, 2, 3, 4)]), atol=1.3e-4)
     assert s["crc_errors"] == 1 and s["oversized"] >= 1
     assert s["truncated_bytes"] == 40 and s["disconnects"] == 1
@@ -337,12 +332,7 @@ def test_text_garbage_and_a_cut_line_are_counted():
         sock.sendall(b"".join(lines[:50]) + b"\xeb\x90 not a frame\n" + b"#" * 5000 + b"\n")
         sock.sendall(b"".join(lines[50:]) + b"12.5,3")
 
-    robot = FakeRobot(script)
-    with RobotLink("127.0.0.1", robot.port, protocol="text", reconnect=False) as link:
-        got = collect(link, 3.0, until=lambda r: len(r.lidar) >= 100)
-        robot.join()
-        assert wait_until(lambda: not link.connected, 2.0)
-        s = link.stats()
+    got, s = replay_to_link(script, "text", 100)
     np.testing.assert_allclose(got.lidar.range * 1000, 100 + np.arange(100), atol=1e-9)
     np.testing.assert_allclose(np.degrees(x4_to_bearing(got.lidar.angle)), [(i * 0.5) % 360 for i in range(100)],
                                atol=1e-9)
