@@ -113,6 +113,14 @@ def test_teleop_command_needs_a_terminal(capsys, monkeypatch):
     assert "needs a terminal" in capsys.readouterr().err
 
 
+def test_a_key_with_the_text_protocol_is_refused_before_connecting(capsys, tmp_path):
+    pytest.importorskip("lidarmap.mapper")
+    args = parse(["run", "--connect", "127.0.0.1:9", "--protocol", "text", "--key", "k", "--out", str(tmp_path)])
+    assert args.func(args) == 1
+    err = capsys.readouterr().err
+    assert "framed protocol" in err and "cannot connect" not in err
+
+
 # ------------------------------------------------------------------ sim-robot as a process
 def _start_sim_robot(port, *extra):
     proc = subprocess.Popen([sys.executable, "-m", "lidarmap.link", "sim-robot", "--scenario", "thesis-a",

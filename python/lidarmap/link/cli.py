@@ -114,8 +114,6 @@ def run_command(args) -> int:
         return 2
     try:
         if args.connect is not None:
-            if args.key is not None and args.protocol == "text":
-                raise ValueError("--key needs the framed protocol (--protocol auto or framed)")
             source = _open_link(args)
             where = "%s:%d" % args.connect
         else:
