@@ -323,3 +323,40 @@ def test_run_serial_maps_from_a_pty(tmp_path):
     finally:
         pty.close()
     assert (out / "map.pgm").is_file() and list(out.glob("trajectory_*.tum"))
+
+
+def test_map_live_maps_the_chunks_as_one_feed_would_and_draws_them():
+    pytest.importorskip("lidarmap.mapper")
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from lidarmap.config import MapperConfig
+    from lidarmap.link.live import LiveView, map_live
+    from lidarmap.mapper import Mapper
+
+    rec = load_scenario("thesis-a").simulator(seed=0).advance(3.0)
+    chunks = [rec.between(t, t + 0.25) for t in np.arange(0.0, 3.0, 0.25)]
+
+    class Source:  # a live source whose user presses Ctrl-C once it has sent everything
+        def poll(self, timeout):
+            if not chunks:
+                raise KeyboardInterrupt
+            return chunks.pop(0)
+
+    mapper = Mapper(MapperConfig.preset("default"), start=(0.0, 0.0, 0.0))
+    view = LiveView(mapper)
+    try:
+        summary = map_live(Source(), mapper, view=view, poll_timeout=0.0)
+        assert view.open and len(view.ax.images) == 1
+        assert view.ax.images[0].get_array().size > 0
+    finally:
+        plt.close(view.fig)
+    reference = Mapper(MapperConfig.preset("default"), start=(0.0, 0.0, 0.0))
+    revolutions = reference.feed(rec.between(0.0, 3.0)) + reference.finish()
+    reference.close_loops()
+    assert summary["interrupted"] and summary["chunks"] == 12
+    assert summary["lidar_samples"] == len(rec.between(0.0, 3.0).lidar)
+    assert summary["revolutions"] == revolutions >= 10
+    # the same map and trajectory as one feed of the whole run (up to summation order)
+    np.testing.assert_allclose(mapper.grid.log_odds, reference.grid.log_odds, atol=1e-9)
+    np.testing.assert_allclose(mapper.corrected, reference.corrected, atol=1e-9)

@@ -5,57 +5,27 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Dict, Optional
 
+from .. import plots
+
 __all__ = ["LiveView", "map_live"]
 
 
-class LiveView:
-    """A matplotlib window with the occupancy probability (occupied dark, as the thesis
-    shows it), the predicted (black dashed) and corrected (green dashed) trajectories and
-    the robot (red dot), redrawn at most ``fps`` times a second."""
+class LiveView(plots.LiveView):
+    """The demo's map window (:class:`lidarmap.plots.LiveView`: the occupancy probability,
+    the predicted and corrected trajectories and the robot) bound to ``mapper``, redrawn at
+    most ``fps`` times a second."""
 
     def __init__(self, mapper, fps: float = 5.0):
-        import matplotlib.pyplot as plt
-
-        self._plt = plt
+        super().__init__(rate=fps, title="lidarmap run")
         self._mapper = mapper
-        self._period = 1.0 / fps
-        self._next = 0.0
-        plt.ion()
-        self.fig, self.ax = plt.subplots(figsize=(7, 7))
-        self._image = None
-        (self._predicted,) = self.ax.plot([], [], "k--", lw=1, label="predicted")
-        (self._corrected,) = self.ax.plot([], [], "g--", lw=1, label="corrected")
-        (self._robot,) = self.ax.plot([], [], "ro", ms=5)
-        self.ax.set_xlabel("x (m)")
-        self.ax.set_ylabel("y (m)")
-        self.ax.legend(loc="upper right")
 
     @property
     def open(self) -> bool:
         """False once the user has closed the window."""
         return self._plt.fignum_exists(self.fig.number)
 
-    def update(self, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now < self._next:
-            return
-        self._next = now + self._period
-        grid = self._mapper.grid
-        p = grid.probability()
-        if self._image is None or self._image.get_array().shape != p.shape:
-            if self._image is not None:
-                self._image.remove()
-            self._image = self.ax.imshow(p, cmap="gray_r", origin="lower", extent=grid.extent, vmin=0, vmax=1)
-        else:
-            self._image.set_data(p)
-            self._image.set_extent(grid.extent)
-        for line, traj in ((self._predicted, self._mapper.predicted), (self._corrected, self._mapper.corrected)):
-            if len(traj):
-                line.set_data(traj[:, 1], traj[:, 2])
-        if len(self._mapper.corrected):
-            self._robot.set_data([self._mapper.corrected[-1, 1]], [self._mapper.corrected[-1, 2]])
-        self.fig.canvas.draw_idle()
-        self._plt.pause(0.001)
+    def update(self, force: bool = False) -> None:  # type: ignore[override]
+        super().update(self._mapper, force)
 
 
 def map_live(source, mapper, *, duration: Optional[float] = None, view: Optional[LiveView] = None,
@@ -80,9 +50,7 @@ def map_live(source, mapper, *, duration: Optional[float] = None, view: Optional
                 view.update()
     except KeyboardInterrupt:
         summary["interrupted"] = True
-    flushed = mapper.finish()
-    if isinstance(flushed, int):
-        summary["revolutions"] += flushed
+    summary["revolutions"] += mapper.finish()
     mapper.close_loops()
     summary["seconds"] = time.monotonic() - start
     if view is not None and view.open:
