@@ -10,6 +10,8 @@
    port; time from its return to the link receiving data again, and from the drop to the
    new connection (the back-off is (0.05 s, 2 s), doubling).
 3. PING/PONG round trip and command latency (link.command() to the virtual robot obeying).
+4. Writing the text lines (the virtual robot's text mode): format_sample_lines against the
+   per-sample f-string join it replaced, on the same samples, best of --repeat.
 """
 from __future__ import annotations
 
@@ -108,6 +110,20 @@ def latency() -> tuple:
     return rtt, statistics.median(lags)
 
 
+def format_lines() -> tuple:
+    """Seconds to write 100 000 sample lines: format_sample_lines and the per-sample loop."""
+    rng = np.random.default_rng(1)
+    a, d, y = rng.uniform(0, 360, 100_000), rng.uniform(0, 1000, 100_000), rng.uniform(0, 360, 100_000)
+    t0 = time.perf_counter()
+    fast = format_sample_lines(a, d, y, truncate_angle=False)
+    t1 = time.perf_counter()
+    slow = "".join(f"{ai:.5f},{di:.5f},{yi:.5f}\n" for ai, di, yi in zip(a, d, y)).encode("ascii")
+    t2 = time.perf_counter()
+    if fast != slow:
+        raise RuntimeError("format_sample_lines differs from the per-sample lines")
+    return t1 - t0, t2 - t1
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=200_000, help="samples per throughput run")
@@ -129,6 +145,10 @@ def main() -> None:
           "(robot away 0.5 s)")
     rtt, lag = latency()
     print(f"PING/PONG round trip {rtt * 1000:.2f} ms; command to robot obeying {lag * 1000:.2f} ms (median)")
+    runs = [format_lines() for _ in range(args.repeat)]
+    fast, slow = min(r[0] for r in runs), min(r[1] for r in runs)
+    print(f"text lines, 100000 samples: {fast * 1000:.1f} ms (per-sample loop {slow * 1000:.1f} ms, "
+          f"{slow / fast:.1f}x faster)")
 
 
 if __name__ == "__main__":

@@ -43,6 +43,15 @@ def test_sample_lines_as_the_thesis_esp32_writes_them():
     assert out == b"10.00000,523.25000,360.00000\n20.50000,0.00000,360.00000\n40.00000,1000.00000,360.00000\n"
     assert format_sample_lines(np.array([10.0 + 1 / 128]), np.array([1.0]), np.array([1.0]),
                                truncate_angle=False) == b"10.00781,1.00000,1.00000\n"
+    # against the Arduino-style line of each sample, one by one
+    rng = np.random.default_rng(3)
+    a, d, y = rng.uniform(0, 360, 500), rng.uniform(0, 1200, 500), rng.uniform(-720, 720, 500)
+    y[:3] = (0.0, -360.0, 359.999999)
+    yw = np.mod(y, 360.0)
+    yw = np.where(yw <= 0.0, yw + 360.0, yw)
+    ref = b"".join(b"%.5f,%.5f,%.5f\n" % (ai, di, yi) for ai, di, yi in zip(a, d, yw) if di <= 1000.0)
+    assert format_sample_lines(a, d, y, truncate_angle=False) == ref
+    assert format_sample_lines(np.empty(0), np.empty(0), np.empty(0)) == b""
 
 
 def test_line_parser_in_random_chunks_with_garbage():

@@ -35,6 +35,7 @@ MAX_LINE = 64
 #: The thesis's ESP32 sends only samples at most this far, mm (0 = no return included).
 TEXT_MAX_DISTANCE_MM = 1000.0
 _MAX_DISTANCE_MM = 65535 / 4.0  # the X4's distance field ends here
+_SAMPLE_LINE = "%.5f,%.5f,%.5f\n"
 
 
 def x4_to_bearing(angle: np.ndarray) -> np.ndarray:
@@ -76,7 +77,9 @@ def format_sample_lines(angle_deg: np.ndarray, distance_mm: np.ndarray, yaw_deg:
     if truncate_angle:
         a = np.floor(a * 64.0) / 64.0
     keep = d <= TEXT_MAX_DISTANCE_MM
-    return "".join(f"{ai:.5f},{di:.5f},{yi:.5f}\n" for ai, di, yi in zip(a[keep], d[keep], y[keep])).encode("ascii")
+    rows = np.column_stack([a[keep], d[keep], y[keep]])
+    # one %-format over all values: no Python loop per sample
+    return (_SAMPLE_LINE * len(rows) % tuple(rows.ravel().tolist())).encode("ascii")
 
 
 class TextLineParser:
