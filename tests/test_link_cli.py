@@ -308,21 +308,27 @@ def test_map_keeps_growing_across_a_reconnection():
     assert sim.pose[0] > 0.6  # it drove on after the reconnection
 
 
-def test_run_serial_maps_from_a_pty(tmp_path):
+def test_run_serial_maps_from_a_pty(tmp_path, capsys):
     pytest.importorskip("serial")
     pytest.importorskip("lidarmap.mapper")
-    packets, _, _ = _x4_revolutions(16)
+    packets, angles, ranges = _x4_revolutions(16)
     pty = Pty()
     try:
         feeder = threading.Thread(target=_feed_x4, args=(pty, packets), daemon=True)
         feeder.start()
-        out = tmp_path / "out"
-        args = parse(["run", "--serial", pty.path, "--no-window", "--duration", "1.5", "--out", str(out)])
+        out, log = tmp_path / "out", tmp_path / "x4.lmlog"
+        args = parse(["run", "--serial", pty.path, "--no-window", "--duration", "1.5", "--out", str(out),
+                      "--record", str(log)])
         assert args.func(args) == 0
         feeder.join(2.0)
     finally:
         pty.close()
     assert (out / "map.pgm").is_file() and list(out.glob("trajectory_*.tum"))
+    # every sample the X4 sent reached the mapper and the log, as sent
+    assert f" {len(angles)} samples in " in capsys.readouterr().out
+    rec = read_log(log)
+    np.testing.assert_allclose(rec.lidar.range, ranges, atol=1e-12)
+    assert np.max(np.abs(np.angle(np.exp(1j * (rec.lidar.angle + angles))))) < 1e-9
 
 
 def test_map_live_maps_the_chunks_as_one_feed_would_and_draws_them():
