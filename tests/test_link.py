@@ -232,6 +232,8 @@ def test_auto_detects_framed_and_drops_the_text_before_the_switch():
             got = collect(link, 1.0, until=lambda r: len(r.lidar) > 1000)
             s = link.stats()
     assert s["frames"] > 10 and s["pongs"] >= 1 and s["dropped_bytes"] == 0
+    # every text line that came before the switch (host-clock times) was dropped, none polled
+    assert s["discarded_text_lines"] == s["text_lines"]
     # all samples on the robot clock: times are the simulator's (multiples of 200 us)
     np.testing.assert_allclose(got.lidar.t * 5000, np.round(got.lidar.t * 5000), atol=1e-3)
 
