@@ -73,22 +73,29 @@ def throughput(kind: str, blob: bytes, n: int) -> float:
     return n / (end - start["t"])
 
 
+def _wait(predicate, what: str, timeout: float = 10.0, period: float = 0.0) -> None:
+    """Poll ``predicate`` until it is true; a RuntimeError after ``timeout`` s instead of a hang."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{what} did not happen within {timeout} s")
+        if period:
+            time.sleep(period)
+
+
 def reconnect_once() -> tuple:
     sim = load_scenario("thesis-a").simulator(seed=0)
     server = SimRobotServer(sim, protocol="framed").start()
     port = server.port
     with RobotLink("127.0.0.1", server.port) as link:
-        while not len(link.poll(0.1).lidar):
-            pass
+        _wait(lambda: len(link.poll(0.1).lidar), "the first data")
         server.stop()
-        while link.connected:
-            time.sleep(0.001)
+        _wait(lambda: not link.connected, "the disconnection", period=0.001)
         time.sleep(0.5)
         link.poll()  # what came before the drop
         server = SimRobotServer(sim, protocol="framed", port=port).start()
         back = time.perf_counter()
-        while not len(link.poll(0.01).lidar):
-            pass
+        _wait(lambda: len(link.poll(0.01).lidar), "data after the reconnection")
         data_again = time.perf_counter() - back
         dropped_to_connected = link.last_reconnect_time
     server.stop()
@@ -104,8 +111,7 @@ def latency() -> tuple:
         for code in (1, 0) * 5:
             t0 = time.perf_counter()
             link.command(code)
-            while server.moving != (code == 1):
-                time.sleep(0.0002)
+            _wait(lambda: server.moving == (code == 1), f"command {code}", period=0.0002)
             lags.append(time.perf_counter() - t0)
     return rtt, statistics.median(lags)
 
