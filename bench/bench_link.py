@@ -10,6 +10,8 @@
    port; time from its return to the link receiving data again, and from the drop to the
    new connection (the back-off is (0.05 s, 2 s), doubling).
 3. PING/PONG round trip and command latency (link.command() to the virtual robot obeying).
+4. Writing the text lines (the virtual robot's text mode): format_sample_lines against the
+   per-sample f-string join it replaced, on the same samples, best of --repeat.
 """
 from __future__ import annotations
 
@@ -71,22 +73,29 @@ def throughput(kind: str, blob: bytes, n: int) -> float:
     return n / (end - start["t"])
 
 
+def _wait(predicate, what: str, timeout: float = 10.0, period: float = 0.0) -> None:
+    """Poll ``predicate`` until it is true; a RuntimeError after ``timeout`` s instead of a hang."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{what} did not happen within {timeout} s")
+        if period:
+            time.sleep(period)
+
+
 def reconnect_once() -> tuple:
     sim = load_scenario("thesis-a").simulator(seed=0)
     server = SimRobotServer(sim, protocol="framed").start()
     port = server.port
     with RobotLink("127.0.0.1", server.port) as link:
-        while not len(link.poll(0.1).lidar):
-            pass
+        _wait(lambda: len(link.poll(0.1).lidar), "the first data")
         server.stop()
-        while link.connected:
-            time.sleep(0.001)
+        _wait(lambda: not link.connected, "the disconnection", period=0.001)
         time.sleep(0.5)
         link.poll()  # what came before the drop
         server = SimRobotServer(sim, protocol="framed", port=port).start()
         back = time.perf_counter()
-        while not len(link.poll(0.01).lidar):
-            pass
+        _wait(lambda: len(link.poll(0.01).lidar), "data after the reconnection")
         data_again = time.perf_counter() - back
         dropped_to_connected = link.last_reconnect_time
     server.stop()
@@ -102,10 +111,23 @@ def latency() -> tuple:
         for code in (1, 0) * 5:
             t0 = time.perf_counter()
             link.command(code)
-            while server.moving != (code == 1):
-                time.sleep(0.0002)
+            _wait(lambda: server.moving == (code == 1), f"command {code}", period=0.0002)
             lags.append(time.perf_counter() - t0)
     return rtt, statistics.median(lags)
+
+
+def format_lines() -> tuple:
+    """Seconds to write 100 000 sample lines: format_sample_lines and the per-sample loop."""
+    rng = np.random.default_rng(1)
+    a, d, y = rng.uniform(0, 360, 100_000), rng.uniform(0, 1000, 100_000), rng.uniform(0, 360, 100_000)
+    t0 = time.perf_counter()
+    fast = format_sample_lines(a, d, y, truncate_angle=False)
+    t1 = time.perf_counter()
+    slow = "".join(f"{ai:.5f},{di:.5f},{yi:.5f}\n" for ai, di, yi in zip(a, d, y)).encode("ascii")
+    t2 = time.perf_counter()
+    if fast != slow:
+        raise RuntimeError("format_sample_lines differs from the per-sample lines")
+    return t1 - t0, t2 - t1
 
 
 def main() -> None:
@@ -129,6 +151,10 @@ def main() -> None:
           "(robot away 0.5 s)")
     rtt, lag = latency()
     print(f"PING/PONG round trip {rtt * 1000:.2f} ms; command to robot obeying {lag * 1000:.2f} ms (median)")
+    runs = [format_lines() for _ in range(args.repeat)]
+    fast, slow = min(r[0] for r in runs), min(r[1] for r in runs)
+    print(f"text lines, 100000 samples: {fast * 1000:.1f} ms (per-sample loop {slow * 1000:.1f} ms, "
+          f"{slow / fast:.1f}x faster)")
 
 
 if __name__ == "__main__":

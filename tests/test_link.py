@@ -10,11 +10,11 @@ import warnings
 import numpy as np
 import pytest
 
-from _link_helpers import FakeRobot, collect, wait_until
+from _link_helpers import FakeRobot, collect, replay_to_link, wait_until
 from lidarmap import protocol as proto
 from lidarmap.link import RobotLink, SimRobotServer, TextLineParser, bearing_to_x4, parse_address, x4_to_bearing
 from lidarmap.link.server import CommandLineParser
-from lidarmap.link.text import MAX_LINE, format_sample_lines
+from lidarmap.link.text import MAX_LINE, command_line, format_sample_lines
 from lidarmap.log import read_log
 from lidarmap.recording import Recording
 from lidarmap.sim import load_scenario
@@ -43,6 +43,15 @@ def test_sample_lines_as_the_thesis_esp32_writes_them():
     assert out == b"10.00000,523.25000,360.00000\n20.50000,0.00000,360.00000\n40.00000,1000.00000,360.00000\n"
     assert format_sample_lines(np.array([10.0 + 1 / 128]), np.array([1.0]), np.array([1.0]),
                                truncate_angle=False) == b"10.00781,1.00000,1.00000\n"
+    # against the Arduino-style line of each sample, one by one
+    rng = np.random.default_rng(3)
+    a, d, y = rng.uniform(0, 360, 500), rng.uniform(0, 1200, 500), rng.uniform(-720, 720, 500)
+    y[:3] = (0.0, -360.0, 359.999999)
+    yw = np.mod(y, 360.0)
+    yw = np.where(yw <= 0.0, yw + 360.0, yw)
+    ref = b"".join(b"%.5f,%.5f,%.5f\n" % (ai, di, yi) for ai, di, yi in zip(a, d, yw) if di <= 1000.0)
+    assert format_sample_lines(a, d, y, truncate_angle=False) == ref
+    assert format_sample_lines(np.empty(0), np.empty(0), np.empty(0)) == b""
 
 
 def test_line_parser_in_random_chunks_with_garbage():
@@ -108,10 +117,23 @@ def test_bad_arguments_are_refused_with_clear_errors():
         RobotLink("127.0.0.1", 80, key=b"x" * 65)
     with pytest.raises(ValueError, match="backoff"):
         RobotLink("127.0.0.1", 80, backoff=(1.0, 0.5))
+    for name, bad, error in (("connect_timeout", 0.0, ValueError), ("detect_timeout", "1", TypeError),
+                             ("ping_interval", math.inf, ValueError)):
+        with pytest.raises(error, match=name):
+            RobotLink("127.0.0.1", 80, **{name: bad})
+    sim = load_scenario("thesis-a").simulator(0)
     with pytest.raises(ValueError, match="protocol"):
-        SimRobotServer(load_scenario("thesis-a").simulator(0), protocol="udp")
+        SimRobotServer(sim, protocol="udp")
+    for name, bad, error in (("rate", 0, ValueError), ("watchdog", -0.5, ValueError), ("tick", math.nan, ValueError),
+                             ("tick", None, TypeError)):
+        with pytest.raises(error, match=name):
+            SimRobotServer(sim, **{name: bad})
     with pytest.raises(TypeError, match="Simulator"):
         SimRobotServer("thesis-a")
+    assert [command_line(c) for c in (0, 4, np.int64(2))] == [b"0\n", b"4\n", b"2\n"]
+    for code in (5, -1, True, 1.0, "1"):
+        with pytest.raises(ValueError, match="code must be 0"):
+            command_line(code)
 
 
 def test_no_robot_is_a_connection_error(tmp_path):
@@ -210,6 +232,8 @@ def test_auto_detects_framed_and_drops_the_text_before_the_switch():
             got = collect(link, 1.0, until=lambda r: len(r.lidar) > 1000)
             s = link.stats()
     assert s["frames"] > 10 and s["pongs"] >= 1 and s["dropped_bytes"] == 0
+    # every text line that came before the switch (host-clock times) was dropped, none polled
+    assert s["discarded_text_lines"] == s["text_lines"]
     # all samples on the robot clock: times are the simulator's (multiples of 200 us)
     np.testing.assert_allclose(got.lidar.t * 5000, np.round(got.lidar.t * 5000), atol=1e-3)
 
@@ -225,6 +249,11 @@ def test_commands_in_text_mode_are_repeated_as_heartbeats():
             assert wait_until(lambda: not server.moving, 1.0)
             with pytest.raises(ValueError, match="framed protocol"):
                 link.drive(0.1, 0.0)
+            n_sent = link.stats()["commands_sent"]
+            for code in (5, True, 1.5):
+                with pytest.raises(ValueError, match="code must be 0"):
+                    link.command(code)
+            assert link.stats()["commands_sent"] == n_sent  # refused before anything was sent
     assert moving and 8 <= n <= 13  # the line once, then again every 100 ms
 
 
@@ -273,12 +302,7 @@ def test_garbage_bad_crc_oversized_and_truncated_frames():
         sock.sendall(frames[3][11:] + garbage + frames[4] + truncated)
         time.sleep(0.1)
 
-    robot = FakeRobot(script)
-    with RobotLink("127.0.0.1", robot.port, protocol="framed", reconnect=False) as link:
-        got = collect(link, 3.0, until=lambda r: len(r.lidar) >= 120)
-        robot.join()
-        assert wait_until(lambda: not link.connected, 2.0)
-        s = link.stats()
+    got, s = replay_to_link(script, "framed", 120)
     np.testing.assert_allclose(got.lidar.range, np.concatenate([expected[k] for k in (0, 2, 3, 4)]), atol=1.3e-4)
     assert s["crc_errors"] == 1 and s["oversized"] >= 1
     assert s["truncated_bytes"] == 40 and s["disconnects"] == 1
@@ -319,12 +343,7 @@ def test_text_garbage_and_a_cut_line_are_counted():
         sock.sendall(b"".join(lines[:50]) + b"\xeb\x90 not a frame\n" + b"#" * 5000 + b"\n")
         sock.sendall(b"".join(lines[50:]) + b"12.5,3")
 
-    robot = FakeRobot(script)
-    with RobotLink("127.0.0.1", robot.port, protocol="text", reconnect=False) as link:
-        got = collect(link, 3.0, until=lambda r: len(r.lidar) >= 100)
-        robot.join()
-        assert wait_until(lambda: not link.connected, 2.0)
-        s = link.stats()
+    got, s = replay_to_link(script, "text", 100)
     np.testing.assert_allclose(got.lidar.range * 1000, 100 + np.arange(100), atol=1e-9)
     np.testing.assert_allclose(np.degrees(x4_to_bearing(got.lidar.angle)), [(i * 0.5) % 360 for i in range(100)],
                                atol=1e-9)

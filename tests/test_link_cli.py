@@ -113,6 +113,14 @@ def test_teleop_command_needs_a_terminal(capsys, monkeypatch):
     assert "needs a terminal" in capsys.readouterr().err
 
 
+def test_a_key_with_the_text_protocol_is_refused_before_connecting(capsys, tmp_path):
+    pytest.importorskip("lidarmap.mapper")
+    args = parse(["run", "--connect", "127.0.0.1:9", "--protocol", "text", "--key", "k", "--out", str(tmp_path)])
+    assert args.func(args) == 1
+    err = capsys.readouterr().err
+    assert "framed protocol" in err and "cannot connect" not in err
+
+
 # ------------------------------------------------------------------ sim-robot as a process
 def _start_sim_robot(port, *extra):
     proc = subprocess.Popen([sys.executable, "-m", "lidarmap.link", "sim-robot", "--scenario", "thesis-a",
@@ -234,6 +242,12 @@ def test_x4_serial_source_decodes_packets_from_a_pty(tmp_path):
     assert read_log(tmp_path / "x4.lmlog").equals(got, meta=False)
 
 
+def test_bad_sample_rate_is_refused_before_the_port_is_opened():
+    for bad, error in ((0.0, ValueError), (float("inf"), ValueError), ("5000", TypeError)):
+        with pytest.raises(error, match="sample_rate"):
+            X4Serial("/dev/no-such-port", sample_rate=bad)
+
+
 def test_missing_pyserial_is_a_clear_message(monkeypatch):
     monkeypatch.setitem(sys.modules, "serial", None)
     with pytest.raises(ImportError, match=r"pip install 'lidarmap\[serial\]'"):
@@ -294,18 +308,61 @@ def test_map_keeps_growing_across_a_reconnection():
     assert sim.pose[0] > 0.6  # it drove on after the reconnection
 
 
-def test_run_serial_maps_from_a_pty(tmp_path):
+def test_run_serial_maps_from_a_pty(tmp_path, capsys):
     pytest.importorskip("serial")
     pytest.importorskip("lidarmap.mapper")
-    packets, _, _ = _x4_revolutions(16)
+    packets, angles, ranges = _x4_revolutions(16)
     pty = Pty()
     try:
         feeder = threading.Thread(target=_feed_x4, args=(pty, packets), daemon=True)
         feeder.start()
-        out = tmp_path / "out"
-        args = parse(["run", "--serial", pty.path, "--no-window", "--duration", "1.5", "--out", str(out)])
+        out, log = tmp_path / "out", tmp_path / "x4.lmlog"
+        args = parse(["run", "--serial", pty.path, "--no-window", "--duration", "1.5", "--out", str(out),
+                      "--record", str(log)])
         assert args.func(args) == 0
         feeder.join(2.0)
     finally:
         pty.close()
     assert (out / "map.pgm").is_file() and list(out.glob("trajectory_*.tum"))
+    # every sample the X4 sent reached the mapper and the log, as sent
+    assert f" {len(angles)} samples in " in capsys.readouterr().out
+    rec = read_log(log)
+    np.testing.assert_allclose(rec.lidar.range, ranges, atol=1e-12)
+    assert np.max(np.abs(np.angle(np.exp(1j * (rec.lidar.angle + angles))))) < 1e-9
+
+
+def test_map_live_maps_the_chunks_as_one_feed_would_and_draws_them():
+    pytest.importorskip("lidarmap.mapper")
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from lidarmap.config import MapperConfig
+    from lidarmap.link.live import LiveView, map_live
+    from lidarmap.mapper import Mapper
+
+    rec = load_scenario("thesis-a").simulator(seed=0).advance(3.0)
+    chunks = [rec.between(t, t + 0.25) for t in np.arange(0.0, 3.0, 0.25)]
+
+    class Source:  # a live source whose user presses Ctrl-C once it has sent everything
+        def poll(self, timeout):
+            if not chunks:
+                raise KeyboardInterrupt
+            return chunks.pop(0)
+
+    mapper = Mapper(MapperConfig.preset("default"), start=(0.0, 0.0, 0.0))
+    view = LiveView(mapper)
+    try:
+        summary = map_live(Source(), mapper, view=view, poll_timeout=0.0)
+        assert view.open and len(view.ax.images) == 1
+        assert view.ax.images[0].get_array().size > 0
+    finally:
+        plt.close(view.fig)
+    reference = Mapper(MapperConfig.preset("default"), start=(0.0, 0.0, 0.0))
+    revolutions = reference.feed(rec.between(0.0, 3.0)) + reference.finish()
+    reference.close_loops()
+    assert summary["interrupted"] and summary["chunks"] == 12
+    assert summary["lidar_samples"] == len(rec.between(0.0, 3.0).lidar)
+    assert summary["revolutions"] == revolutions >= 10
+    # the same map and trajectory as one feed of the whole run (up to summation order)
+    np.testing.assert_allclose(mapper.grid.log_odds, reference.grid.log_odds, atol=1e-9)
+    np.testing.assert_allclose(mapper.corrected, reference.corrected, atol=1e-9)

@@ -12,50 +12,52 @@ bearing = -angle (mod 2 pi).
 """
 from __future__ import annotations
 
-import math
 from typing import List, Tuple
 
 import numpy as np
+
+from ..sim.sensors import wrap_2pi
 
 __all__ = [
     "MAX_LINE",
     "TEXT_MAX_DISTANCE_MM",
     "TextLineParser",
     "bearing_to_x4",
+    "command_code",
     "command_line",
     "format_sample_lines",
     "x4_to_bearing",
 ]
 
-_TWO_PI = 2.0 * math.pi
 #: Longest sample line accepted, bytes without the newline; the longest valid one,
 #: "359.98438,16383.75000,360.00000", has 31.
 MAX_LINE = 64
 #: The thesis's ESP32 sends only samples at most this far, mm (0 = no return included).
 TEXT_MAX_DISTANCE_MM = 1000.0
 _MAX_DISTANCE_MM = 65535 / 4.0  # the X4's distance field ends here
-
-
-def _wrap_2pi(a: np.ndarray) -> np.ndarray:
-    r = np.mod(a, _TWO_PI)
-    return np.where(r >= _TWO_PI, 0.0, r)
+_SAMPLE_LINE = "%.5f,%.5f,%.5f\n"
 
 
 def x4_to_bearing(angle: np.ndarray) -> np.ndarray:
     """The X4's clockwise angle (rad) as a counter-clockwise bearing in [0, 2 pi) (rad)."""
-    return _wrap_2pi(-np.asarray(angle, dtype=np.float64))
+    return wrap_2pi(-np.asarray(angle, dtype=np.float64))
 
 
 def bearing_to_x4(bearing: np.ndarray) -> np.ndarray:
     """A counter-clockwise bearing (rad) as the X4's clockwise angle in [0, 2 pi) (rad)."""
-    return _wrap_2pi(-np.asarray(bearing, dtype=np.float64))
+    return wrap_2pi(-np.asarray(bearing, dtype=np.float64))
+
+
+def command_code(code: int) -> int:
+    """``code`` as a thesis command 0..4 (int); a ValueError naming it otherwise."""
+    if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
+        raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
+    return int(code)
 
 
 def command_line(code: int) -> bytes:
     """The text command line of a thesis command 0..4, as the original PC program sends it."""
-    if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
-        raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
-    return b"%d\n" % int(code)
+    return b"%d\n" % command_code(code)
 
 
 def format_sample_lines(angle_deg: np.ndarray, distance_mm: np.ndarray, yaw_deg: np.ndarray, *,
@@ -75,7 +77,9 @@ def format_sample_lines(angle_deg: np.ndarray, distance_mm: np.ndarray, yaw_deg:
     if truncate_angle:
         a = np.floor(a * 64.0) / 64.0
     keep = d <= TEXT_MAX_DISTANCE_MM
-    return "".join(f"{ai:.5f},{di:.5f},{yi:.5f}\n" for ai, di, yi in zip(a[keep], d[keep], y[keep])).encode("ascii")
+    rows = np.column_stack([a[keep], d[keep], y[keep]])
+    # one %-format over all values: no Python loop per sample
+    return (_SAMPLE_LINE * len(rows) % tuple(rows.ravel().tolist())).encode("ascii")
 
 
 class TextLineParser:
