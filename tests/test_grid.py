@@ -243,10 +243,17 @@ def test_load_refuses_what_it_cannot_read(tmp_path):
 def test_the_gil_is_released_during_an_update():
     g = OccupancyGrid(4.0, 0.01)
     rng = np.random.default_rng(9)
-    pts = random_scan(rng, 60000, 1.9, 2.0)
-    t0 = time.perf_counter()
-    g.insert((0, 0, 0), pts)
-    duration = time.perf_counter() - t0
+    # A scan big enough to keep the grid busy for a while on this machine: grown until one
+    # insert takes over 20 ms (a fixed size took 19 ms on one machine, 40 on another).
+    n = 60000
+    while True:
+        pts = random_scan(rng, n, 1.9, 2.0)
+        t0 = time.perf_counter()
+        g.insert((0, 0, 0), pts)
+        duration = time.perf_counter() - t0
+        if duration > 0.02 or n >= 60000 * 64:
+            break
+        n *= 2
     assert duration > 0.02, "the scan must keep the grid busy for a while"
     stamps = []
     worker = threading.Thread(target=g.insert, args=((0, 0, 0), pts))
