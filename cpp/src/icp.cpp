@@ -69,25 +69,64 @@ class Aligner {
   }
 
   // Correspondences of the source moved by T; returns (fitness, rmse) as Open3D does.
+  //
+  // Each exact grid search also yields a lower bound on the distance to every other
+  // target point (the second nearest). Later passes reuse an answer, unchanged, while the
+  // point has moved less than the gap between the two (triangle inequality): the same
+  // correspondences as a fresh search, found with one distance instead of a search once
+  // the iteration settles. The kd-tree path searches afresh every time.
   void correspond(const Mat3& T) {
     const Mat2 R = T.topLeftCorner<2, 2>();
     const Vec2 t(T(0, 2), T(1, 2));
+    const Points2& q = tree_.points();
     corr_.clear();
     double err2 = 0.0;
-    for (Eigen::Index i = 0; i < source_.rows(); ++i) {
+    const Eigen::Index n = source_.rows();
+    if (grid_ && memo_.size() != static_cast<std::size_t>(n)) memo_.assign(static_cast<std::size_t>(n), Memo{});
+    for (Eigen::Index i = 0; i < n; ++i) {
       const Vec2 p = R * source_.row(i).transpose() + t;
       moved_.row(i) = p.transpose();
-      std::uint32_t j;
-      double d2;
-      const bool hit = grid_ ? grid_->nearest(p, &j, &d2, max_d2_) : tree_.nearest(p, &j, &d2, max_d2_);
+      std::uint32_t j = 0;
+      double d2 = 0.0;
+      bool hit;
+      if (grid_) {
+        Memo& m = memo_[static_cast<std::size_t>(i)];
+        bool reused = false;
+        if (m.has_target) {
+          const double ex = p.x() - m.x, ey = p.y() - m.y;
+          const double moved = std::sqrt(ex * ex + ey * ey);
+          const double slack = m.bound - moved;
+          if (slack > 0.0) {
+            const double dx = q(m.target, 0) - p.x(), dy = q(m.target, 1) - p.y();
+            const double dj2 = dx * dx + dy * dy;
+            if (dj2 < slack * slack) {
+              reused = true;
+              j = m.target;
+              d2 = dj2;
+              hit = dj2 < max_d2_;
+            }
+          }
+        }
+        if (!reused) {
+          double second2;
+          hit = grid_->nearest2(p, &j, &d2, &second2, max_d2_);
+          m.has_target = hit;
+          m.target = j;
+          m.bound = std::sqrt(second2);
+          m.x = p.x();
+          m.y = p.y();
+        }
+      } else {
+        hit = tree_.nearest(p, &j, &d2, max_d2_);
+      }
       if (hit) {
         corr_.push_back({static_cast<std::uint32_t>(i), j, d2});
         err2 += d2;
       }
     }
-    const std::size_t n = corr_.size();
-    fitness_ = source_.rows() > 0 ? static_cast<double>(n) / static_cast<double>(source_.rows()) : 0.0;
-    rmse_ = n > 0 ? std::sqrt(err2 / static_cast<double>(n)) : 0.0;
+    const std::size_t nc = corr_.size();
+    fitness_ = n > 0 ? static_cast<double>(nc) / static_cast<double>(n) : 0.0;
+    rmse_ = nc > 0 ? std::sqrt(err2 / static_cast<double>(nc)) : 0.0;
   }
 
   // The correspondences the update uses, after trimming.
@@ -154,22 +193,36 @@ class Aligner {
     Vec2 c = Vec2::Zero();
     for (std::size_t k = 0; k < n; ++k) c += moved_.row(corr_[k].source).transpose();
     c /= static_cast<double>(n);
-    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d g = Eigen::Vector3d::Zero();
-    double spread = 0.0;
+    // The normal equations' six distinct entries and the gradient, summed by hand.
+    double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0, g0 = 0, g1 = 0, g2 = 0, spread = 0;
+    const Points2& nrm = *normals_;
+    const Points2& line = *lines_;
+    const bool robust = opt_.kernel != RobustKernel::None;
     for (std::size_t k = 0; k < n; ++k) {
       const auto& cr = corr_[k];
-      const Vec2 p = moved_.row(cr.source).transpose();
-      const Vec2 q = p - c;
-      const Vec2 nrm = normals_->row(cr.target).transpose();
-      const double r = nrm.dot(p - lines_->row(cr.target).transpose());
-      const Eigen::Vector3d J(nrm.x(), nrm.y(), -nrm.x() * q.y() + nrm.y() * q.x());
-      const double w = (*line_w_)[cr.target] * kernel_weight(opt_.kernel, opt_.kernel_scale, r);
-      H.noalias() += w * J * J.transpose();
-      g.noalias() += w * J * r;
-      spread += q.norm();
+      const double px = moved_(cr.source, 0), py = moved_(cr.source, 1);
+      const double qx = px - c.x(), qy = py - c.y();
+      const double nx = nrm(cr.target, 0), ny = nrm(cr.target, 1);
+      const double r = nx * (px - line(cr.target, 0)) + ny * (py - line(cr.target, 1));
+      const double jz = -nx * qy + ny * qx;
+      double w = (*line_w_)[cr.target];
+      if (robust) w *= kernel_weight(opt_.kernel, opt_.kernel_scale, r);
+      const double wx = w * nx, wy = w * ny, wz = w * jz;
+      h00 += wx * nx;
+      h01 += wx * ny;
+      h02 += wx * jz;
+      h11 += wy * ny;
+      h12 += wy * jz;
+      h22 += wz * jz;
+      g0 += wx * r;
+      g1 += wy * r;
+      g2 += wz * r;
+      spread += std::sqrt(qx * qx + qy * qy);
     }
-    spread /= static_cast<double>(n);
+    Eigen::Matrix3d H;
+    H << h00, h01, h02, h01, h11, h12, h02, h12, h22;
+    const Eigen::Vector3d g(g0, g1, g2);
+    spread /= static_cast<double>(n);  // mean distance of the matched points from their centroid
     // A touch of damping keeps a degenerate geometry (a straight wall) solvable.
     H.diagonal().array() += 1e-9 * std::max(1.0, H.trace());
     Eigen::LDLT<Eigen::Matrix3d> ldlt(H);
@@ -244,6 +297,14 @@ class Aligner {
   double max_d2_;
   Points2 moved_;
   std::vector<Correspondence> corr_;
+  // Per source point: the target point of its last exact search, the position it was
+  // searched from (m) and the lower bound (m) on every other target point's distance.
+  struct Memo {
+    double x = 0.0, y = 0.0, bound = 0.0;
+    std::uint32_t target = 0;
+    bool has_target = false;
+  };
+  std::vector<Memo> memo_;
   std::vector<double> weights_;
   double fitness_ = 0.0;
   double rmse_ = 0.0;
@@ -257,6 +318,7 @@ void check_options(const IcpOptions& o) {
   if (!(o.tolerance >= 0.0)) throw std::invalid_argument("tolerance must be >= 0");
   if (!(o.step_tolerance >= 0.0)) throw std::invalid_argument("step_tolerance must be >= 0");
   if (!(o.kernel_scale > 0.0)) throw std::invalid_argument("kernel_scale must be positive (m)");
+  if (o.coarse_stride < 0) throw std::invalid_argument("coarse_stride must be >= 0 (0 or 1: no coarse start)");
   if (!(o.trim_fraction > 0.0 && o.trim_fraction <= 1.0))
     throw std::invalid_argument("trim_fraction must be in (0, 1]");
 }
@@ -264,7 +326,7 @@ void check_options(const IcpOptions& o) {
 }  // namespace
 
 IcpMatcher::IcpMatcher(const PointsRef& target, int normal_neighbors)
-    : tree_(target, 10), normal_neighbors_(std::max(2, normal_neighbors)) {}
+    : tree_(target, 24), normal_neighbors_(std::max(2, normal_neighbors)) {}
 
 const NearestGrid& IcpMatcher::grid(double radius) const {
   std::call_once(grid_once_, [&] { grid_ = std::make_unique<NearestGrid>(tree_.points(), radius); });
@@ -289,9 +351,10 @@ const Eigen::VectorXd& IcpMatcher::line_weights() const {
 // Local lines of the target: for each point, the centroid and principal direction of
 // its neighbours within a radius r (PCL-style radius normals), r being 1.5x the 75th
 // percentile of the k-th neighbour distance over a sample of points (k =
-// normal_neighbors), so that r adapts to the scan's density. Points with fewer than k/2
-// neighbours within r use their k nearest instead. A uniform grid of cell r answers the
-// radius queries.
+// normal_neighbors, found with the kd-tree), so that r adapts to the scan's density.
+// Points with fewer than k/2 neighbours within r use their k nearest instead. The
+// neighbourhoods' moments are gathered pair by pair on a uniform grid of cell r, each
+// pair once for both of its points.
 void IcpMatcher::estimate_lines() const {
   const Points2& q = tree_.points();
   const Eigen::Index n = q.rows();
@@ -310,41 +373,80 @@ void IcpMatcher::estimate_lines() const {
     if (m > 0) kth.push_back(std::sqrt(d2[m - 1]));
   }
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
-  const NearestGrid grid(q, std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6));
-  const double r2 = grid.radius() * grid.radius();
+  const double r = std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6);
+  const NearestGrid grid(q, r);
+  const double r2 = r * r;
   const double min_count = std::max(3.0, 0.5 * static_cast<double>(k));
 
-  for (Eigen::Index i = 0; i < n; ++i) {
-    // Sums of 1, x, y, xx, xy, yy over the neighbourhood, relative to the point itself
-    // for numerical accuracy.
-    const Vec2 p = q.row(i).transpose();
-    double s0 = 0, sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
-    auto add = [&](double x, double y) {
-      const double dx = x - p.x(), dy = y - p.y();
-      s0 += 1;
-      sx += dx;
-      sy += dy;
-      sxx += dx * dx;
-      sxy += dx * dy;
-      syy += dy * dy;
-    };
-    grid.for_each_within(p, r2, [&](double x, double y, std::uint32_t) { add(x, y); });
-    if (s0 < min_count) {
-      s0 = sx = sy = sxx = sxy = syy = 0;
-      const std::size_t m = tree_.knn(p, k, idx.data(), d2.data());
-      for (std::size_t j = 0; j < m; ++j) add(q(idx[j], 0), q(idx[j], 1));
+  // Sums of 1, x, y, xx, xy, yy over each neighbourhood, relative to its own point for
+  // numerical accuracy, indexed in the grid's order (neighbours are close in memory).
+  struct Moments {
+    double s0 = 1, sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
+  };
+  std::vector<Moments> mom(static_cast<std::size_t>(n));
+  grid.for_each_pair_within(r2, [&](std::uint32_t a, std::uint32_t b, double dx, double dy) {
+    const double xx = dx * dx, xy = dx * dy, yy = dy * dy;
+    Moments& ma = mom[a];
+    ma.s0 += 1;
+    ma.sx += dx;
+    ma.sy += dy;
+    ma.sxx += xx;
+    ma.sxy += xy;
+    ma.syy += yy;
+    Moments& mb = mom[b];
+    mb.s0 += 1;
+    mb.sx -= dx;
+    mb.sy -= dy;
+    mb.sxx += xx;
+    mb.sxy += xy;
+    mb.syy += yy;
+  });
+
+  for (std::uint32_t s = 0; s < static_cast<std::uint32_t>(n); ++s) {
+    Moments m = mom[s];
+    const Eigen::Index i = grid.original_index(s);
+    const Vec2 p = grid.sorted_point(s);
+    if (m.s0 < min_count) {
+      m = Moments{0, 0, 0, 0, 0, 0};
+      const std::size_t got = tree_.knn(p, k, idx.data(), d2.data());
+      for (std::size_t j = 0; j < got; ++j) {
+        const double dx = q(idx[j], 0) - p.x(), dy = q(idx[j], 1) - p.y();
+        m.s0 += 1;
+        m.sx += dx;
+        m.sy += dy;
+        m.sxx += dx * dx;
+        m.sxy += dx * dy;
+        m.syy += dy * dy;
+      }
     }
-    const double mx = sx / s0, my = sy / s0;
-    const double cxx = sxx / s0 - mx * mx, cxy = sxy / s0 - mx * my, cyy = syy / s0 - my * my;
-    // Normal = eigenvector of the smaller eigenvalue of [[cxx, cxy], [cxy, cyy]]; the
-    // line direction is at angle phi = atan2(2 cxy, cxx - cyy) / 2.
-    const double phi = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
-    normals_(i, 0) = -std::sin(phi);
-    normals_(i, 1) = std::cos(phi);
+    const double mx = m.sx / m.s0, my = m.sy / m.s0;
+    const double cxx = m.sxx / m.s0 - mx * mx, cxy = m.sxy / m.s0 - mx * my, cyy = m.syy / m.s0 - my * my;
+    // The smaller eigenvalue of [[cxx, cxy], [cxy, cyy]] (the neighbourhood's variance
+    // across its line) and its eigenvector, the normal, from whichever of the two
+    // eigenvector formulas is better conditioned; no trigonometry.
+    const double lmin = 0.5 * ((cxx + cyy) - std::sqrt((cxx - cyy) * (cxx - cyy) + 4.0 * cxy * cxy));
+    double nx = cxy, ny = lmin - cxx;  // (C - lmin I) v = 0, first row
+    const double ax = lmin - cyy, ay = cxy;  // second row
+    if (ax * ax + ay * ay > nx * nx + ny * ny) {
+      nx = ax;
+      ny = ay;
+    }
+    const double len = std::sqrt(nx * nx + ny * ny);
+    if (len > 0.0) {
+      nx /= len;
+      ny /= len;
+    } else {  // isotropic or a single point: any direction; the weight below is small
+      nx = 0.0;
+      ny = 1.0;
+    }
+    if (ny < 0.0 || (ny == 0.0 && nx > 0.0)) {  // one sign convention: y up, else x left
+      nx = -nx;
+      ny = -ny;
+    }
+    normals_(i, 0) = nx;
+    normals_(i, 1) = ny;
     line_points_(i, 0) = p.x() + mx;
     line_points_(i, 1) = p.y() + my;
-    // The smaller eigenvalue: the neighbourhood's variance across its line.
-    const double lmin = 0.5 * ((cxx + cyy) - std::sqrt((cxx - cyy) * (cxx - cyy) + 4.0 * cxy * cxy));
     line_weights_[i] = std::max(lmin, 0.0);  // variance for now, weight below
   }
   // Weight = 1 / (variance + floor), the floor a tenth of the median variance (and
@@ -370,12 +472,35 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
 
   const NearestGrid& g = grid(opt.max_distance);
   const NearestGrid* gated = opt.max_distance <= g.radius() ? &g : nullptr;
-  Aligner al(tree_, gated, normals, lines, line_w, source, opt);
   const bool p2l = opt.method == IcpMethod::PointToLine;
   Mat3 T = init;
+  // Coarse start (point-to-line): the first few steps, which cover most of the distance,
+  // need not see every point; every coarse_stride-th source point carries them until a
+  // step moves the scan less than 5 % of the gate (at most three steps), and the full
+  // source then refines from there to the usual tolerance.
+  int coarse_its = 0;
+  const Eigen::Index stride = opt.coarse_stride;
+  if (p2l && stride > 1 && source.rows() >= 50 * stride) {
+    Points2 sub((source.rows() + stride - 1) / stride, 2);
+    for (Eigen::Index i = 0; i < sub.rows(); ++i) sub.row(i) = source.row(i * stride);
+    const PointsRef sub_ref(sub);
+    Aligner coarse(tree_, gated, normals, lines, line_w, sub_ref, opt);
+    coarse.correspond(T);
+    while (coarse_its < 3 && coarse_its < opt.max_iterations) {
+      Mat3 U;
+      bool ok = coarse.point_to_line_update(&U);
+      if (ok && coarse.step_size() > 1.5 * opt.max_distance) ok = coarse.point_to_point_update(&U);
+      if (!ok) break;
+      T = U * T;
+      ++coarse_its;
+      if (coarse.step_size() < 0.05 * opt.max_distance) break;
+      coarse.correspond(T);
+    }
+  }
+  Aligner al(tree_, gated, normals, lines, line_w, source, opt);
   std::vector<Mat3, Eigen::aligned_allocator<Mat3>> history{init};
   al.correspond(T);
-  for (int it = 0; it < opt.max_iterations; ++it) {
+  for (int it = coarse_its; it < opt.max_iterations; ++it) {
     Mat3 U;
     bool ok = p2l ? al.point_to_line_update(&U) : al.point_to_point_update(&U);
     // A Gauss-Newton step that moves the scan's typical point farther than 1.5 gates is

@@ -1,6 +1,7 @@
 #include "lidarmap/nearest_grid.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace lidarmap {
@@ -12,8 +13,8 @@ NearestGrid::NearestGrid(const PointsRef& points, double radius, std::size_t max
   const double xmin = points.col(0).minCoeff(), xmax = points.col(0).maxCoeff();
   const double ymin = points.col(1).minCoeff(), ymax = points.col(1).maxCoeff();
   const double w = xmax - xmin, h = ymax - ymin;
-  max_cells = std::max<std::size_t>(max_cells, 1);
-  double cell = 2.0 * radius;
+  if (max_cells == 0) max_cells = std::max<std::size_t>(4096, 64 * static_cast<std::size_t>(n));
+  double cell = radius;
   while ((std::floor(w / cell) + 1.0) * (std::floor(h / cell) + 1.0) > static_cast<double>(max_cells)) cell *= 1.5;
   cell_ = cell;
   inv_cell_ = 1.0 / cell;

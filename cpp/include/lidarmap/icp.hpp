@@ -39,6 +39,10 @@ struct IcpOptions {
   double kernel_scale = 0.01;  ///< m, the kernel's scale (Huber's k, Cauchy's c, Tukey's c)
   /// Keep only this fraction of the closest correspondences in each update (1 = all).
   double trim_fraction = 1.0;
+  /// Point-to-line: the first steps (at most three, until one moves the scan less than
+  /// 5 % of max_distance) use every coarse_stride-th source point when the source has at
+  /// least 50 * coarse_stride points; the full source refines from there. 0 or 1: off.
+  int coarse_stride = 8;
 };
 
 struct IcpResult {
