@@ -10,7 +10,7 @@ using namespace lidarmap;
 namespace {
 IcpOptions make_options(double max_distance, int max_iterations, double tolerance, double step_tolerance,
                         const std::string& method,
-                        const std::string& kernel, double kernel_scale, double trim_fraction) {
+                        const std::string& kernel, double kernel_scale, double trim_fraction, int coarse_stride) {
   IcpOptions o;
   o.max_distance = max_distance;
   o.max_iterations = max_iterations;
@@ -20,6 +20,7 @@ IcpOptions make_options(double max_distance, int max_iterations, double toleranc
   o.kernel = parse_robust_kernel(kernel);
   o.kernel_scale = kernel_scale;
   o.trim_fraction = trim_fraction;
+  o.coarse_stride = coarse_stride;
   return o;
 }
 
@@ -40,6 +41,7 @@ void define_icp(py::module_& m) {
   py::class_<IcpMatcher, std::shared_ptr<IcpMatcher>>(m, "IcpMatcher",
                                                         "kd-tree (and normals) over one target scan.")
       .def(py::init([](PointsIn target, int normal_neighbors) {
+             require_finite(target, "target");
              py::gil_scoped_release release;
              return std::make_shared<IcpMatcher>(target, normal_neighbors);
            }),
@@ -48,9 +50,11 @@ void define_icp(py::module_& m) {
           "align",
           [](const IcpMatcher& self, PointsIn source, const Mat3& init, double max_distance, int max_iterations,
              double tolerance, double step_tolerance, const std::string& method, const std::string& kernel, double kernel_scale,
-             double trim_fraction) {
+             double trim_fraction, int coarse_stride) {
+            require_finite(source, "source");
             const IcpOptions o =
-                make_options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale, trim_fraction);
+                make_options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale,
+                             trim_fraction, coarse_stride);
             IcpResult r;
             {
               py::gil_scoped_release release;
@@ -60,7 +64,7 @@ void define_icp(py::module_& m) {
           },
           py::arg("source").noconvert(), py::arg("init"), py::arg("max_distance"), py::arg("max_iterations"),
           py::arg("tolerance"), py::arg("step_tolerance"), py::arg("method"), py::arg("kernel"), py::arg("kernel_scale"),
-          py::arg("trim_fraction"))
+          py::arg("trim_fraction"), py::arg("coarse_stride") = 8)
       .def_property_readonly("target", [](const IcpMatcher& self) { return Points2(self.target()); })
       .def_property_readonly("normals", [](const IcpMatcher& self) {
         Points2 n;

@@ -16,6 +16,15 @@ namespace py = pybind11;
 using PointsIn = Eigen::Ref<const lidarmap::Points2>;
 using VectorIn = Eigen::Ref<const Eigen::VectorXd>;
 
+// Refuses NaN or infinite coordinates with a ValueError that names the argument: the
+// wrappers leave this check to C++ where it costs far less than a NumPy pass.
+inline void require_finite(const PointsIn& p, const char* name) {
+  if (p.allFinite()) return;
+  const auto bad = (!p.array().isFinite().rowwise().all()).count();
+  throw py::value_error(std::string(name) + " has " + std::to_string(bad) +
+                        " row(s) with NaN or inf; drop them first (e.g. points[np.isfinite(points).all(1)])");
+}
+
 void define_geometry(py::module_& m);
 void define_icp(py::module_& m);
 void define_ekf(py::module_& m);

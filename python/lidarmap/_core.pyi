@@ -27,6 +27,7 @@ class IcpMatcher:
     def align(
         self, source: _Points, init: _Mat3, max_distance: float, max_iterations: int, tolerance: float,
         step_tolerance: float, method: str, kernel: str, kernel_scale: float, trim_fraction: float,
+        coarse_stride: int = 8,
     ) -> Dict[str, Any]: ...
     @property
     def target(self) -> _Points: ...

@@ -7,13 +7,24 @@ from typing import Any
 import numpy as np
 
 
-def as_points(value: Any, name: str, *, allow_empty: bool = True) -> np.ndarray:
+def as_points(value: Any, name: str, *, allow_empty: bool = True, check_finite: bool = True) -> np.ndarray:
     """Return `value` as a C-contiguous float64 array of shape (N, 2).
 
     An array that already has that layout is returned as it is (no copy), so it crosses
     into the C++ core without a copy. Other real dtypes and layouts are converted; an
-    (N, 3) array is refused rather than silently cut. Non-finite coordinates raise.
+    (N, 3) array is refused rather than silently cut. Non-finite coordinates raise, unless
+    `check_finite` is False because the C++ core that takes the array checks them.
     """
+    if (
+        not check_finite
+        and type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.ndim == 2
+        and value.shape[1] == 2
+        and value.flags.c_contiguous
+        and (allow_empty or value.shape[0] > 0)
+    ):
+        return value
     if isinstance(value, np.ndarray):
         arr = value
     else:
@@ -30,7 +41,7 @@ def as_points(value: Any, name: str, *, allow_empty: bool = True) -> np.ndarray:
     if not allow_empty and arr.shape[0] == 0:
         raise ValueError(f"{name} must not be empty")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if not np.isfinite(arr).all():
+    if check_finite and not np.isfinite(arr).all():
         bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
         raise ValueError(f"{name} has {bad} row(s) with NaN or inf; drop them first (e.g. points[np.isfinite(points).all(1)])")
     return arr

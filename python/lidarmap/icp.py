@@ -7,6 +7,7 @@ accumulation ``T_acc = T_acc @ result.matrix`` (eq. 28) gives the newer scan's p
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +47,14 @@ class IcpResult:
     correspondences: int
     covariance: np.ndarray = field(repr=False)
 
+    @classmethod
+    def _from_core(cls, d: dict) -> "IcpResult":
+        # The core's dict holds exactly the fields: fill them without the frozen
+        # dataclass's per-field __init__ (a tenth of a small alignment's time).
+        r = object.__new__(cls)
+        r.__dict__.update(d)
+        return r
+
     @property
     def pose(self) -> np.ndarray:
         """(x m, y m, theta rad) of ``matrix``."""
@@ -60,9 +69,13 @@ class IcpResult:
         return T
 
 
+_IDENTITY = np.eye(3)
+_IDENTITY.flags.writeable = False
+
+
 def _init_matrix(init) -> np.ndarray:
     if init is None:
-        return np.eye(3)
+        return _IDENTITY
     M = np.asarray(init, dtype=np.float64)
     if M.shape == (3,):
         return pose_to_matrix(M)
@@ -84,7 +97,7 @@ class IcpMatcher:
     def __init__(self, target, *, normal_neighbors: int = 10):
         if int(normal_neighbors) < 2:
             raise ValueError(f"normal_neighbors must be >= 2, got {normal_neighbors}")
-        self._target = as_points(target, "target")
+        self._target = as_points(target, "target", check_finite=False)  # the core checks
         self._m = _core.IcpMatcher(self._target, int(normal_neighbors))
 
     @property
@@ -109,15 +122,18 @@ class IcpMatcher:
         kernel: str = "none",
         kernel_scale: float = 0.01,
         trim_fraction: float = 1.0,
+        coarse_stride: int = 8,
     ) -> IcpResult:
         """Align ``source`` (N, 2, m) to the target; see :func:`icp` for the parameters."""
-        src = as_points(source, "source")
+        src = as_points(source, "source", check_finite=False)  # the core checks
         if method not in _METHODS:
             raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
         if kernel not in _KERNELS:
             raise ValueError(f"kernel must be one of {_KERNELS}, got {kernel!r}")
-        positive(max_distance, "max_distance", "m")
-        positive(kernel_scale, "kernel_scale", "m")
+        if not (type(max_distance) is float and 0.0 < max_distance < math.inf):
+            positive(max_distance, "max_distance", "m")
+        if not (type(kernel_scale) is float and 0.0 < kernel_scale < math.inf):
+            positive(kernel_scale, "kernel_scale", "m")
         if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 0:
             raise ValueError(f"max_iterations must be a whole number >= 0, got {max_iterations}")
         if not (0.0 < trim_fraction <= 1.0):
@@ -126,11 +142,13 @@ class IcpMatcher:
             raise ValueError(f"tolerance must be >= 0, got {tolerance}")
         if not (step_tolerance >= 0.0):
             raise ValueError(f"step_tolerance must be >= 0, got {step_tolerance}")
+        if isinstance(coarse_stride, bool) or int(coarse_stride) != coarse_stride or coarse_stride < 0:
+            raise ValueError(f"coarse_stride must be a whole number >= 0, got {coarse_stride}")
         d = self._m.align(
             src, _init_matrix(init), float(max_distance), int(max_iterations), float(tolerance), float(step_tolerance),
-            method, kernel, float(kernel_scale), float(trim_fraction),
+            method, kernel, float(kernel_scale), float(trim_fraction), int(coarse_stride),
         )
-        return IcpResult(**d)
+        return IcpResult._from_core(d)
 
 
 def icp(
@@ -146,6 +164,7 @@ def icp(
     kernel: str = "none",
     kernel_scale: float = 0.01,
     trim_fraction: float = 1.0,
+    coarse_stride: int = 8,
 ) -> IcpResult:
     """Align ``source`` to ``target`` (both (N, 2) arrays in metres).
 
@@ -159,11 +178,14 @@ def icp(
     step_tolerance : point-to-line also stops when an update moves less than this (m and
         rad), as Gauss-Newton ICPs do; point-to-point keeps Open3D's criterion alone.
     method : "point_to_point" (closed-form 2D Kabsch, as Open3D) or "point_to_line"
-        (Gauss-Newton on distances to the target's local lines; far fewer iterations; its
-        first two iterations use a gate of 3x and 1.5x max_distance).
+        (Gauss-Newton on distances to the target's local lines; far fewer iterations).
     kernel : robust kernel on the residuals, "none", "huber", "cauchy" or "tukey", with
         scale ``kernel_scale`` in m.
     trim_fraction : keep only this fraction of the closest correspondences per update.
+    coarse_stride : point-to-line only: its first steps (at most three, until one moves
+        the scan less than 5 % of ``max_distance``) use every ``coarse_stride``-th source
+        point when the source has at least ``50 * coarse_stride`` points, and the full
+        source refines from there; 0 or 1 turns this off.
 
     Returns
     -------
@@ -172,5 +194,6 @@ def icp(
     """
     return IcpMatcher(target).align(
         source, init=init, max_distance=max_distance, max_iterations=max_iterations, tolerance=tolerance,
-        method=method, kernel=kernel, kernel_scale=kernel_scale, trim_fraction=trim_fraction,
+        step_tolerance=step_tolerance, method=method, kernel=kernel, kernel_scale=kernel_scale,
+        trim_fraction=trim_fraction, coarse_stride=coarse_stride,
     )
