@@ -54,9 +54,10 @@ Mat3 make_transform(double x, double y, double theta) { return Pose2(x, y, theta
 
 class Aligner {
  public:
-  Aligner(const KdTree2& tree, const NearestGrid* grid, const Points2* normals, const Points2* lines,
-          const Eigen::VectorXd* line_weights, const PointsRef& source, const IcpOptions& opt)
-      : tree_(tree),
+  Aligner(const Points2& target, const KdTree2* tree, const NearestGrid* grid, const Points2* normals,
+          const Points2* lines, const Eigen::VectorXd* line_weights, const PointsRef& source, const IcpOptions& opt)
+      : target_(target),
+        tree_(tree),
         grid_(grid),
         normals_(normals),
         lines_(lines),
@@ -78,7 +79,7 @@ class Aligner {
   void correspond(const Mat3& T) {
     const Mat2 R = T.topLeftCorner<2, 2>();
     const Vec2 t(T(0, 2), T(1, 2));
-    const Points2& q = tree_.points();
+    const Points2& q = target_;
     corr_.clear();
     double err2 = 0.0;
     const Eigen::Index n = source_.rows();
@@ -117,7 +118,7 @@ class Aligner {
           m.y = p.y();
         }
       } else {
-        hit = tree_.nearest(p, &j, &d2, max_d2_);
+        hit = tree_->nearest(p, &j, &d2, max_d2_);
       }
       if (hit) {
         corr_.push_back({static_cast<std::uint32_t>(i), j, d2});
@@ -157,7 +158,7 @@ class Aligner {
       weights_[k] = w;
       wsum += w;
       mp += w * moved_.row(c.source).transpose();
-      mq += w * tree_.points().row(c.target).transpose();
+      mq += w * target_.row(c.target).transpose();
     }
     if (wsum <= 0.0) return false;
     mp /= wsum;
@@ -166,7 +167,7 @@ class Aligner {
     for (std::size_t k = 0; k < n; ++k) {
       const auto& c = corr_[k];
       const Vec2 a = moved_.row(c.source).transpose() - mp;
-      const Vec2 b = tree_.points().row(c.target).transpose() - mq;
+      const Vec2 b = target_.row(c.target).transpose() - mq;
       const double w = weights_[k];
       sxx += w * a.x() * b.x();
       sxy += w * a.x() * b.y();
@@ -244,7 +245,7 @@ class Aligner {
     Mat3 big = Mat3::Identity() * 1e6;
     if (n < 3) return big;
     const Mat2 R = T.topLeftCorner<2, 2>();
-    const Points2& q = tree_.points();
+    const Points2& q = target_;
     Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
     double sse = 0.0;
     std::size_t dof = 0;
@@ -287,7 +288,8 @@ class Aligner {
   std::size_t count() const { return corr_.size(); }
 
  private:
-  const KdTree2& tree_;
+  const Points2& target_;
+  const KdTree2* tree_;      // the search when there is no grid
   const NearestGrid* grid_;  // the gated search when available, else the kd-tree
   const Points2* normals_;  // point-to-line: the target's local lines (normal, point)
   const Points2* lines_;
@@ -326,25 +328,30 @@ void check_options(const IcpOptions& o) {
 }  // namespace
 
 IcpMatcher::IcpMatcher(const PointsRef& target, int normal_neighbors)
-    : tree_(target, 24), normal_neighbors_(std::max(2, normal_neighbors)) {}
+    : target_(target), normal_neighbors_(std::max(2, normal_neighbors)) {}
+
+const KdTree2& IcpMatcher::tree() const {
+  std::call_once(tree_once_, [this] { tree_ = std::make_unique<KdTree2>(target_, 24); });
+  return *tree_;
+}
 
 const NearestGrid& IcpMatcher::grid(double radius) const {
-  std::call_once(grid_once_, [&] { grid_ = std::make_unique<NearestGrid>(tree_.points(), radius); });
+  std::call_once(grid_once_, [&] { grid_ = std::make_unique<NearestGrid>(target_, radius); });
   return *grid_;
 }
 
 const Points2& IcpMatcher::normals() const {
-  std::call_once(normals_once_, [this] { estimate_lines(); });
+  std::call_once(normals_once_, [this] { estimate_lines(nullptr); });
   return normals_;
 }
 
 const Points2& IcpMatcher::line_points() const {
-  std::call_once(normals_once_, [this] { estimate_lines(); });
+  std::call_once(normals_once_, [this] { estimate_lines(nullptr); });
   return line_points_;
 }
 
 const Eigen::VectorXd& IcpMatcher::line_weights() const {
-  std::call_once(normals_once_, [this] { estimate_lines(); });
+  std::call_once(normals_once_, [this] { estimate_lines(nullptr); });
   return line_weights_;
 }
 
@@ -352,24 +359,35 @@ const Eigen::VectorXd& IcpMatcher::line_weights() const {
 // its neighbours within a radius r (PCL-style radius normals), r being 1.5x the 75th
 // percentile of the k-th neighbour distance over a sample of points (k =
 // normal_neighbors, found with the kd-tree), so that r adapts to the scan's density.
-// Points with fewer than k/2 neighbours within r use their k nearest instead. The
+// Points with fewer than k/2 neighbours within r use their k nearest instead. The k
+// nearest come from an exact kNN search on a grid whose cells hold a few points of a
+// scan's curve (the square root of the bounding box's area per point). The
 // neighbourhoods' moments are gathered pair by pair on a uniform grid of cell r, each
 // pair once for both of its points.
-void IcpMatcher::estimate_lines() const {
-  const Points2& q = tree_.points();
+void IcpMatcher::estimate_lines(const NearestGrid* search) const {
+  const Points2& q = target_;
   const Eigen::Index n = q.rows();
-  const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(normal_neighbors_), tree_.size());
+  const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(normal_neighbors_), static_cast<std::size_t>(n));
   normals_.resize(n, 2);
   line_points_.resize(n, 2);
   line_weights_.resize(n);
   if (n == 0) return;
   std::vector<std::uint32_t> idx(k);
   std::vector<double> d2(k);
+  // Any grid over the target answers kNN exactly: the alignment's own when there is one.
+  std::unique_ptr<NearestGrid> own;
+  if (!search) {
+    const double w = q.col(0).maxCoeff() - q.col(0).minCoeff(), h = q.col(1).maxCoeff() - q.col(1).minCoeff();
+    const double nd = static_cast<double>(n);
+    own = std::make_unique<NearestGrid>(q, std::max({std::sqrt(w * h / nd), std::max(w, h) / nd, 1e-9}));
+    search = own.get();
+  }
+  const NearestGrid& knn_grid = *search;
 
   std::vector<double> kth;
   const Eigen::Index stride = std::max<Eigen::Index>(1, n / 32);
   for (Eigen::Index i = 0; i < n; i += stride) {
-    const std::size_t m = tree_.knn(q.row(i).transpose(), k, idx.data(), d2.data());
+    const std::size_t m = knn_grid.knn(q.row(i).transpose(), k, idx.data(), d2.data());
     if (m > 0) kth.push_back(std::sqrt(d2[m - 1]));
   }
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
@@ -408,7 +426,7 @@ void IcpMatcher::estimate_lines() const {
     const Vec2 p = grid.sorted_point(s);
     if (m.s0 < min_count) {
       m = Moments{0, 0, 0, 0, 0, 0};
-      const std::size_t got = tree_.knn(p, k, idx.data(), d2.data());
+      const std::size_t got = knn_grid.knn(p, k, idx.data(), d2.data());
       for (std::size_t j = 0; j < got; ++j) {
         const double dx = q(idx[j], 0) - p.x(), dy = q(idx[j], 1) - p.y();
         m.s0 += 1;
@@ -463,15 +481,18 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
   check_options(opt);
   IcpResult res;
   res.transformation = init;
-  if (source.rows() == 0 || tree_.size() == 0) return res;  // converged = false
-  if (opt.method == IcpMethod::PointToLine && tree_.size() < 3)
+  if (source.rows() == 0 || target_.rows() == 0) return res;  // converged = false
+  if (opt.method == IcpMethod::PointToLine && target_.rows() < 3)
     return res;
-  const Points2* normals = opt.method == IcpMethod::PointToLine ? &this->normals() : nullptr;
-  const Points2* lines = opt.method == IcpMethod::PointToLine ? &this->line_points() : nullptr;
-  const Eigen::VectorXd* line_w = opt.method == IcpMethod::PointToLine ? &this->line_weights() : nullptr;
-
   const NearestGrid& g = grid(opt.max_distance);
+  if (opt.method == IcpMethod::PointToLine) std::call_once(normals_once_, [&] { estimate_lines(&g); });
+  const Points2* normals = opt.method == IcpMethod::PointToLine ? &normals_ : nullptr;
+  const Points2* lines = opt.method == IcpMethod::PointToLine ? &line_points_ : nullptr;
+  const Eigen::VectorXd* line_w = opt.method == IcpMethod::PointToLine ? &line_weights_ : nullptr;
+
   const NearestGrid* gated = opt.max_distance <= g.radius() ? &g : nullptr;
+  // The kd-tree answers a gate wider than the grid's cells (built on first need).
+  const KdTree2* tree = gated ? nullptr : &this->tree();
   const bool p2l = opt.method == IcpMethod::PointToLine;
   Mat3 T = init;
   // Coarse start (point-to-line): the first few steps, which cover most of the distance,
@@ -484,7 +505,7 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
     Points2 sub((source.rows() + stride - 1) / stride, 2);
     for (Eigen::Index i = 0; i < sub.rows(); ++i) sub.row(i) = source.row(i * stride);
     const PointsRef sub_ref(sub);
-    Aligner coarse(tree_, gated, normals, lines, line_w, sub_ref, opt);
+    Aligner coarse(target_, tree, gated, normals, lines, line_w, sub_ref, opt);
     coarse.correspond(T);
     while (coarse_its < 3 && coarse_its < opt.max_iterations) {
       Mat3 U;
@@ -497,7 +518,7 @@ IcpResult IcpMatcher::align(const PointsRef& source, const Mat3& init, const Icp
       coarse.correspond(T);
     }
   }
-  Aligner al(tree_, gated, normals, lines, line_w, source, opt);
+  Aligner al(target_, tree, gated, normals, lines, line_w, source, opt);
   std::vector<Mat3, Eigen::aligned_allocator<Mat3>> history{init};
   al.correspond(T);
   for (int it = coarse_its; it < opt.max_iterations; ++it) {

@@ -118,6 +118,38 @@ TEST(NearestGrid, GatedNearestMatchesBruteForce) {
   }
 }
 
+TEST(NearestGrid, KnnMatchesBruteForceAtAnyDistance) {
+  std::mt19937 rng(5);
+  for (const double cell : {0.02, 0.1, 1.0}) {
+    const Points2 pts = random_points(500, rng);
+    const NearestGrid grid(pts, cell);
+    std::uniform_real_distribution<double> u(-4.0, 4.0);  // also far outside the points
+    for (int t = 0; t < 400; ++t) {
+      const Vec2 x = t % 4 == 0 ? Vec2(pts.row(t).transpose()) : Vec2(u(rng), u(rng));
+      for (const std::size_t k : {1u, 7u, 40u}) {
+        std::vector<double> want;
+        for (int i = 0; i < pts.rows(); ++i) want.push_back((pts.row(i).transpose() - x).squaredNorm());
+        std::sort(want.begin(), want.end());
+        std::vector<std::uint32_t> idx(k);
+        std::vector<double> d2(k);
+        ASSERT_EQ(grid.knn(x, k, idx.data(), d2.data()), k);
+        for (std::size_t j = 0; j < k; ++j) {
+          EXPECT_DOUBLE_EQ(d2[j], want[j]);
+          EXPECT_DOUBLE_EQ((pts.row(idx[j]).transpose() - x).squaredNorm(), d2[j]);
+        }
+      }
+    }
+  }
+  // Fewer points than asked for: all of them.
+  Points2 three(3, 2);
+  three << 0, 0, 1, 0, 0, 1;
+  const NearestGrid small(three, 0.1);
+  std::uint32_t idx[5];
+  double d2[5];
+  EXPECT_EQ(small.knn(Vec2(0.2, 0.1), 5, idx, d2), 3u);
+  EXPECT_EQ(idx[0], 0u);
+}
+
 TEST(NearestGrid, HugeExtentGrowsCellsAndStaysExact) {
   Points2 pts(3, 2);
   pts << -500, -500, 500, 500, 0.0, 0.01;

@@ -57,10 +57,11 @@ struct IcpResult {
   Mat3 covariance = Mat3::Identity() * 1e6;
 };
 
-/// Indexes a target scan once so that several sources can be aligned to it: a kd-tree,
-/// a uniform grid for the gated nearest-neighbour search (built on first use for the first
-/// max_distance asked for; a larger one later uses the kd-tree), and the target's local
-/// lines on first point-to-line use.
+/// Indexes a target scan once so that several sources can be aligned to it, each index
+/// built on first need: a uniform grid for the gated nearest-neighbour search, sized for
+/// the first max_distance asked for (the search every alignment makes; it reuses answers
+/// from one iteration to the next); a nanoflann kd-tree for any wider gate; and the
+/// target's local lines (kNN on a grid of their own) on first point-to-line use.
 /// align() is const and thread-safe.
 class IcpMatcher {
  public:
@@ -68,7 +69,7 @@ class IcpMatcher {
 
   IcpResult align(const PointsRef& source, const Mat3& init, const IcpOptions& options) const;
 
-  const Points2& target() const { return tree_.points(); }
+  const Points2& target() const { return target_; }
   /// Unit normals of the target (one per row) estimated from `normal_neighbors`
   /// neighbours; computed on first use.
   const Points2& normals() const;
@@ -81,12 +82,16 @@ class IcpMatcher {
 
  private:
   const NearestGrid& grid(double radius) const;
+  const KdTree2& tree() const;
 
-  KdTree2 tree_;
+  Points2 target_;
   int normal_neighbors_;
+  mutable std::once_flag tree_once_;
+  mutable std::unique_ptr<KdTree2> tree_;
   mutable std::once_flag grid_once_;
   mutable std::unique_ptr<NearestGrid> grid_;
-  void estimate_lines() const;
+  // Local lines; `search` is any grid over the target for the kNN queries (null: build one).
+  void estimate_lines(const NearestGrid* search) const;
 
   mutable std::once_flag normals_once_;
   mutable Points2 normals_;

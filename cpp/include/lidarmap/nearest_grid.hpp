@@ -67,6 +67,12 @@ class NearestGrid {
     return true;
   }
 
+  /// The k nearest points to q, nearest first (indices and squared distances); returns
+  /// how many were found, fewer than k only when the grid holds fewer points. Exact at
+  /// any distance: rings of cells around q are read until no unread cell can hold a
+  /// point nearer than the k-th found.
+  std::size_t knn(const Vec2& q, std::size_t k, std::uint32_t* index, double* dist2) const;
+
   /// Call f(x, y, index) for every point within sqrt(radius2) of q; radius2 must not
   /// exceed radius()^2.
   template <class F>
