@@ -8,6 +8,7 @@
 // then only those neighbouring cells that come closer to the query than the best point so
 // far: on a scan's thin curves that is one or two cells, a handful of distance tests.
 // Points are stored sorted by cell, so each cell is one contiguous run of memory.
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -29,15 +30,11 @@ class NearestGrid {
   bool nearest(const Vec2& q, std::uint32_t* index, double* dist2, double max_dist2) const {
     double best = max_dist2;
     std::uint32_t best_k = 0;
-    bool found = false;
     visit(q, best, [&](std::uint32_t k, double d2) {
-      if (d2 < best) {
-        best = d2;
-        best_k = k;
-        found = true;
-      }
+      best_k = d2 < best ? k : best_k;
+      best = std::min(best, d2);
     });
-    if (!found) return false;
+    if (!(best < max_dist2)) return false;
     *index = order_[best_k];
     *dist2 = best;
     return true;
@@ -49,19 +46,15 @@ class NearestGrid {
   bool nearest2(const Vec2& q, std::uint32_t* index, double* dist2, double* second2, double max_dist2) const {
     double best = max_dist2, second = max_dist2;
     std::uint32_t best_k = 0;
-    bool found = false;
+    // Branch-free updates (min/max and a conditional move): which candidate wins is
+    // data, and mispredicted branches cost more than the arithmetic.
     visit(q, second, [&](std::uint32_t k, double d2) {
-      if (d2 < best) {
-        second = best;
-        best = d2;
-        best_k = k;
-        found = true;
-      } else if (d2 < second) {
-        second = d2;
-      }
+      best_k = d2 < best ? k : best_k;
+      second = std::min(second, std::max(best, d2));
+      best = std::min(best, d2);
     });
     *second2 = second;
-    if (!found) return false;
+    if (!(best < max_dist2)) return false;
     *index = order_[best_k];
     *dist2 = best;
     return true;
