@@ -356,14 +356,17 @@ const Eigen::VectorXd& IcpMatcher::line_weights() const {
 }
 
 // Local lines of the target: for each point, the centroid and principal direction of
-// its neighbours within a radius r (PCL-style radius normals), r being 1.5x the 75th
-// percentile of the k-th neighbour distance over a sample of points (k =
-// normal_neighbors, found with the kd-tree), so that r adapts to the scan's density.
-// Points with fewer than k/2 neighbours within r use their k nearest instead. The k
-// nearest come from an exact kNN search on a grid whose cells hold a few points of a
-// scan's curve (the square root of the bounding box's area per point). The
-// neighbourhoods' moments are gathered pair by pair on a uniform grid of cell r, each
-// pair once for both of its points.
+// its neighbourhood. The neighbourhood's scale r is 1.5x the 75th percentile of the k-th
+// neighbour distance over a sample of points (k = normal_neighbors; exact kNN on a grid),
+// so that r adapts to the scan's density.
+// - A target in scan order (nine in ten consecutive points within r of each other, as a
+//   LiDAR delivers a scan): the run of the scan around the point whose ends lie within
+//   r of it, its sums from prefix sums; a run does not reach across a gap to another
+//   object, as a radius would.
+// - Any other target (a local map, a shuffled cloud): the points within r (PCL-style
+//   radius normals), gathered pair by pair on a uniform grid of cell r, each pair once
+//   for both of its points.
+// Points with fewer than k/2 neighbours use their k nearest instead.
 void IcpMatcher::estimate_lines(const NearestGrid* search) const {
   const Points2& q = target_;
   const Eigen::Index n = q.rows();
@@ -392,38 +395,78 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
   }
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
   const double r = std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6);
-  const NearestGrid grid(q, r);
   const double r2 = r * r;
   const double min_count = std::max(3.0, 0.5 * static_cast<double>(k));
 
   // Sums of 1, x, y, xx, xy, yy over each neighbourhood, relative to its own point for
-  // numerical accuracy, indexed in the grid's order (neighbours are close in memory).
+  // numerical accuracy.
   struct Moments {
     double s0 = 1, sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
   };
   std::vector<Moments> mom(static_cast<std::size_t>(n));
-  grid.for_each_pair_within(r2, [&](std::uint32_t a, std::uint32_t b, double dx, double dy) {
-    const double xx = dx * dx, xy = dx * dy, yy = dy * dy;
-    Moments& ma = mom[a];
-    ma.s0 += 1;
-    ma.sx += dx;
-    ma.sy += dy;
-    ma.sxx += xx;
-    ma.sxy += xy;
-    ma.syy += yy;
-    Moments& mb = mom[b];
-    mb.s0 += 1;
-    mb.sx -= dx;
-    mb.sy -= dy;
-    mb.sxx += xx;
-    mb.sxy += xy;
-    mb.syy += yy;
-  });
+  std::unique_ptr<NearestGrid> pair_grid;  // unordered targets: mom is in this grid's order
+
+  // An ordered scan (consecutive points within r of each other, as a LiDAR delivers
+  // them): each point's neighbourhood is the run of the scan around it whose ends lie
+  // within r of it, found with two pointers that only move forward, its sums from
+  // prefix sums: a constant cost per point.
+  std::size_t close_steps = 0;
+  for (Eigen::Index i = 0; i + 1 < n; ++i) close_steps += (q.row(i + 1) - q.row(i)).squaredNorm() <= r2;
+  const bool ordered = n >= 2 * static_cast<Eigen::Index>(k) && close_steps * 10 >= 9 * static_cast<std::size_t>(n - 1);
+  if (ordered) {
+    // Prefix sums relative to the first point (for accuracy), P[j] = sum over [0, j).
+    const Vec2 o = q.row(0).transpose();
+    std::vector<Moments> P(static_cast<std::size_t>(n) + 1, Moments{0, 0, 0, 0, 0, 0});
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const double x = q(j, 0) - o.x(), y = q(j, 1) - o.y();
+      const Moments& a = P[static_cast<std::size_t>(j)];
+      P[static_cast<std::size_t>(j) + 1] = {a.s0 + 1, a.sx + x, a.sy + y, a.sxx + x * x, a.sxy + x * y, a.syy + y * y};
+    }
+    auto near = [&](Eigen::Index a, Eigen::Index b) { return (q.row(a) - q.row(b)).squaredNorm() <= r2; };
+    Eigen::Index lo = 0, hi = 0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (hi < i) hi = i;
+      while (hi > i && !near(hi, i)) --hi;
+      while (hi + 1 < n && near(hi + 1, i)) ++hi;
+      while (lo < i && !near(lo, i)) ++lo;
+      const Moments& A = P[static_cast<std::size_t>(lo)];
+      const Moments& B = P[static_cast<std::size_t>(hi) + 1];
+      // Shift the window's sums from the first point to point i.
+      const double c = B.s0 - A.s0, ux = B.sx - A.sx, uy = B.sy - A.sy;
+      const double ax = q(i, 0) - o.x(), ay = q(i, 1) - o.y();
+      Moments& m = mom[static_cast<std::size_t>(i)];
+      m.s0 = c;
+      m.sx = ux - c * ax;
+      m.sy = uy - c * ay;
+      m.sxx = (B.sxx - A.sxx) - 2.0 * ax * ux + c * ax * ax;
+      m.sxy = (B.sxy - A.sxy) - ax * uy - ay * ux + c * ax * ay;
+      m.syy = (B.syy - A.syy) - 2.0 * ay * uy + c * ay * ay;
+    }
+  } else {
+    pair_grid = std::make_unique<NearestGrid>(q, r);
+    pair_grid->for_each_pair_within(r2, [&](std::uint32_t a, std::uint32_t b, double dx, double dy) {
+      const double xx = dx * dx, xy = dx * dy, yy = dy * dy;
+      Moments& ma = mom[a];
+      ma.s0 += 1;
+      ma.sx += dx;
+      ma.sy += dy;
+      ma.sxx += xx;
+      ma.sxy += xy;
+      ma.syy += yy;
+      Moments& mb = mom[b];
+      mb.s0 += 1;
+      mb.sx -= dx;
+      mb.sy -= dy;
+      mb.sxx += xx;
+      mb.sxy += xy;
+      mb.syy += yy;
+    });
+  }
 
   for (std::uint32_t s = 0; s < static_cast<std::uint32_t>(n); ++s) {
     Moments m = mom[s];
-    const Eigen::Index i = grid.original_index(s);
-    const Vec2 p = grid.sorted_point(s);
+    const Eigen::Index i = pair_grid ? pair_grid->original_index(s) : static_cast<Eigen::Index>(s);
+    const Vec2 p = q.row(i).transpose();
     if (m.s0 < min_count) {
       m = Moments{0, 0, 0, 0, 0, 0};
       const std::size_t got = knn_grid.knn(p, k, idx.data(), d2.data());

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "lidarmap/icp.hpp"
@@ -187,4 +189,83 @@ TEST(Icp, CovarianceTracksNoiseAndDegeneracy) {
   const IcpResult r = icp(wall, wall, Mat3::Identity(), o);
   EXPECT_GT(r.covariance(0, 0), 1.0);
   EXPECT_LT(r.covariance(1, 1), 1e-3);
+}
+
+TEST(Icp, ReusedAnswersEqualFreshSearches) {
+  // The grid search reuses an answer while a point stays within its certified margin;
+  // a matcher whose gate exceeds its grid searches the kd-tree afresh every pass. The
+  // two must make the same correspondences, hence the same steps and the same answer.
+  std::mt19937 rng(17);
+  for (const IcpMethod method : {IcpMethod::PointToPoint, IcpMethod::PointToLine}) {
+    for (int t = 0; t < 5; ++t) {
+      const Pair p = rescanned_pair(Pose2(0.01 * t - 0.02, 0.015, 0.02 * t - 0.04), 0.01, rng);
+      IcpOptions o;
+      o.method = method;
+      o.coarse_stride = 0;
+      const IcpMatcher grid_matcher(p.target);
+      const IcpResult a = grid_matcher.align(p.source, Mat3::Identity(), o);
+      const IcpMatcher tree_matcher(p.target);
+      IcpOptions narrow = o;
+      narrow.max_distance = 1e-3;  // builds the grid for a 1 mm gate
+      tree_matcher.align(p.source, Mat3::Identity(), narrow);
+      const IcpResult b = tree_matcher.align(p.source, Mat3::Identity(), o);  // 40 mm: kd-tree
+      EXPECT_EQ(a.iterations, b.iterations);
+      EXPECT_EQ(a.correspondences, b.correspondences);
+      EXPECT_LT((a.transformation - b.transformation).cwiseAbs().maxCoeff(), 1e-12);
+      EXPECT_DOUBLE_EQ(a.rmse, b.rmse);
+    }
+  }
+}
+
+TEST(Icp, CoarseStartReachesTheSameAnswer) {
+  std::mt19937 rng(18);
+  for (int t = 0; t < 8; ++t) {
+    const Pose2 truth(0.02 * std::sin(t), 0.02 * std::cos(t), 0.06 * std::sin(2.0 * t));
+    const Pair p = rescanned_pair(truth, 0.01, rng);
+    IcpOptions o;
+    o.method = IcpMethod::PointToLine;
+    o.coarse_stride = 0;
+    const IcpResult full = icp(p.source, p.target, Mat3::Identity(), o);
+    o.coarse_stride = 8;  // 600 points: the first steps use 75
+    const IcpResult coarse = icp(p.source, p.target, Mat3::Identity(), o);
+    ASSERT_TRUE(full.converged && coarse.converged);
+    const Pose2 a = Pose2::from_matrix(full.transformation), b = Pose2::from_matrix(coarse.transformation);
+    EXPECT_LT(std::hypot(a.x - b.x, a.y - b.y), 1e-4) << t;  // 0.1 mm, against errors of about 1 mm
+    EXPECT_LT(std::abs(a.theta - b.theta), 1e-4) << t;
+    EXPECT_NEAR(full.fitness, coarse.fitness, 0.01);
+  }
+  IcpOptions bad;
+  bad.coarse_stride = -1;
+  Points2 some(3, 2);
+  some << 0, 0, 1, 0, 0, 1;
+  EXPECT_THROW(icp(some, some, Mat3::Identity(), bad), std::invalid_argument);
+}
+
+TEST(Icp, LocalLinesOfAnOrderedScanDoNotReachAcrossAGap) {
+  // Two parallel walls 30 mm apart, each sampled in order (a scan sees the near wall, then
+  // the far one through a gap). Within the lines' radius of each other, a radius
+  // neighbourhood mixes both walls; a scan-order run keeps to its own wall.
+  const int n = 200;
+  Points2 ordered(2 * n, 2);
+  for (int i = 0; i < n; ++i) {
+    ordered.row(i) << -1.0 + 0.01 * i, 0.0;
+    ordered.row(n + i) << 1.0 - 0.01 * i, 0.03;
+  }
+  const IcpMatcher m(ordered);
+  int mixed = 0;
+  for (int i = 20; i < n - 20; ++i) {
+    EXPECT_NEAR(std::abs(m.normals()(i, 1)), 1.0, 1e-9) << i;  // horizontal wall: normal along y
+    EXPECT_NEAR(m.line_points()(i, 1), 0.0, 1e-9) << i;         // on its own wall
+  }
+  // The same points shuffled: radius neighbourhoods, whose centroids fall between walls.
+  std::mt19937 rng(19);
+  std::vector<int> perm(2 * n);
+  for (int i = 0; i < 2 * n; ++i) perm[i] = i;
+  std::shuffle(perm.begin(), perm.end(), rng);
+  Points2 shuffled(2 * n, 2);
+  for (int i = 0; i < 2 * n; ++i) shuffled.row(i) = ordered.row(perm[i]);
+  const IcpMatcher s(shuffled);
+  for (int i = 0; i < 2 * n; ++i)
+    if (perm[i] >= 20 && perm[i] < n - 20 && std::abs(s.line_points()(i, 1)) > 1e-3) ++mixed;
+  EXPECT_GT(mixed, n / 2);
 }
