@@ -97,6 +97,34 @@ def test_icp_bad_input(pairs):
         lidarmap.icp(a, a, trim_fraction=1.5)
     empty = lidarmap.icp(np.zeros((0, 2)), a)
     assert not empty.converged and empty.fitness == 0.0
+    # Non-finite coordinates are found by the core, for either argument, with a count.
+    bad_t = a.copy()
+    bad_t[[1, 5], 1] = [np.inf, -np.inf]
+    with pytest.raises(ValueError, match=r"target has 2 row\(s\) with NaN or inf"):
+        lidarmap.icp(a, bad_t)
+    with pytest.raises(ValueError, match="target.*NaN"):
+        lidarmap.IcpMatcher(bad_t)
+    with pytest.raises(ValueError, match=r"source has 1 row\(s\)"):
+        lidarmap.IcpMatcher(a).align(bad, method="point_to_line")
+    for name, value in (("coarse_stride", -1), ("coarse_stride", 2.5), ("max_iterations", True), ("tolerance", -1.0)):
+        with pytest.raises(ValueError, match=name):
+            lidarmap.icp(a, a, **{name: value})
+    with pytest.raises(TypeError, match="kernel_scale"):
+        lidarmap.icp(a, a, kernel_scale="wide")
+
+
+def test_icp_coarse_start_and_step_tolerance(pairs):
+    scans, motions = pairs
+    for k in range(len(motions)):
+        full = lidarmap.icp(scans[k + 1], scans[k], method="point_to_line", coarse_stride=0)
+        coarse = lidarmap.icp(scans[k + 1], scans[k], method="point_to_line")  # 600 points: every 8th first
+        assert full.converged and coarse.converged
+        assert np.hypot(*(full.pose[:2] - coarse.pose[:2])) < 1e-4  # 0.1 mm, against ~1 mm errors
+        assert abs(full.pose[2] - coarse.pose[2]) < 1e-4
+    # icp() forwards step_tolerance: one step when any step is small enough.
+    loose = lidarmap.icp(scans[1], scans[0], method="point_to_line", coarse_stride=0, step_tolerance=1.0)
+    tight = lidarmap.icp(scans[1], scans[0], method="point_to_line", coarse_stride=0)
+    assert loose.iterations == 1 < tight.iterations
 
 
 def _algorithm2(x, P, Q, R, controls, observations, dt=1.0):

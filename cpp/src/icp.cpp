@@ -249,19 +249,34 @@ class Aligner {
     Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
     double sse = 0.0;
     std::size_t dof = 0;
-    for (const auto& c : corr_) {
-      const Vec2 rp = R * source_.row(c.source).transpose();  // rotated source, no translation
-      const Vec2 p = moved_.row(c.source).transpose();
-      const Vec2 perp(-rp.y(), rp.x());                      // d(R p)/d theta
-      if (opt_.method == IcpMethod::PointToLine) {
-        const Vec2 nrm = normals_->row(c.target).transpose();
-        const double r = nrm.dot(p - lines_->row(c.target).transpose());
-        const Eigen::Vector3d J(nrm.x(), nrm.y(), nrm.dot(perp));
+    if (opt_.method == IcpMethod::PointToLine) {
+      // d(R p + t)/d theta = perp(R p) = perp(moved - t); the six distinct entries by hand.
+      const double tx = T(0, 2), ty = T(1, 2);
+      double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0;
+      const Points2& nrm = *normals_;
+      const Points2& line = *lines_;
+      for (const auto& c : corr_) {
+        const double px = moved_(c.source, 0), py = moved_(c.source, 1);
+        const double nx = nrm(c.target, 0), ny = nrm(c.target, 1);
+        const double r = nx * (px - line(c.target, 0)) + ny * (py - line(c.target, 1));
+        const double jz = -nx * (py - ty) + ny * (px - tx);
         const double w = (*line_w_)[c.target];
-        H.noalias() += w * J * J.transpose();
+        const double wx = w * nx, wy = w * ny, wz = w * jz;
+        h00 += wx * nx;
+        h01 += wx * ny;
+        h02 += wx * jz;
+        h11 += wy * ny;
+        h12 += wy * jz;
+        h22 += wz * jz;
         sse += w * r * r;
-        dof += 1;
-      } else {
+      }
+      H << h00, h01, h02, h01, h11, h12, h02, h12, h22;
+      dof = n;
+    } else {
+      for (const auto& c : corr_) {
+        const Vec2 rp = R * source_.row(c.source).transpose();  // rotated source, no translation
+        const Vec2 p = moved_.row(c.source).transpose();
+        const Vec2 perp(-rp.y(), rp.x());                      // d(R p)/d theta
         Eigen::Matrix<double, 2, 3> J;
         J << 1, 0, perp.x(), 0, 1, perp.y();
         H.noalias() += J.transpose() * J;
@@ -389,10 +404,8 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
 
   std::vector<double> kth;
   const Eigen::Index stride = std::max<Eigen::Index>(1, n / 32);
-  for (Eigen::Index i = 0; i < n; i += stride) {
-    const std::size_t m = knn_grid.knn(q.row(i).transpose(), k, idx.data(), d2.data());
-    if (m > 0) kth.push_back(std::sqrt(d2[m - 1]));
-  }
+  std::vector<double> scratch;
+  for (Eigen::Index i = 0; i < n; i += stride) kth.push_back(std::sqrt(knn_grid.kth_nearest2(q.row(i).transpose(), k, scratch)));
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
   const double r = std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6);
   const double r2 = r * r;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace lidarmap {
@@ -108,6 +109,34 @@ std::size_t NearestGrid::knn(const Vec2& q, std::size_t k, std::uint32_t* index,
     if (cx - R <= 0 && cy - R <= 0 && cx + R >= nx_ - 1 && cy + R >= ny_ - 1) break;
   }
   return count;
+}
+
+double NearestGrid::kth_nearest2(const Vec2& q, std::size_t k, std::vector<double>& scratch) const {
+  if (k == 0 || order_.size() < k || !q.allFinite()) return std::numeric_limits<double>::infinity();
+  const double fx = (q.x() - x0_) * inv_cell_, fy = (q.y() - y0_) * inv_cell_;
+  if (std::abs(fx) < 1e9 && std::abs(fy) < 1e9) {
+    const long cx = static_cast<long>(std::floor(fx)), cy = static_cast<long>(std::floor(fy));
+    scratch.clear();
+    const long x0 = std::max(0L, cx - 2), x1 = std::min(static_cast<long>(nx_) - 1, cx + 2);
+    for (long y = std::max(0L, cy - 2); y <= std::min(static_cast<long>(ny_) - 1, cy + 2) && x0 <= x1; ++y) {
+      const std::size_t row = static_cast<std::size_t>(y) * static_cast<std::size_t>(nx_);
+      for (std::uint32_t kk = start_[row + static_cast<std::size_t>(x0)], e = start_[row + static_cast<std::size_t>(x1) + 1];
+           kk < e; ++kk) {
+        const double dx = xy_[2 * kk] - q.x(), dy = xy_[2 * kk + 1] - q.y();
+        scratch.push_back(dx * dx + dy * dy);
+      }
+    }
+    if (scratch.size() >= k) {
+      std::nth_element(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(k - 1), scratch.end());
+      // Every point outside the block is at least two cells and q's own margin away.
+      const double margin = (2.0 + std::min(std::min(fx - cx, cx + 1 - fx), std::min(fy - cy, cy + 1 - fy))) * cell_;
+      if (scratch[k - 1] <= margin * margin) return scratch[k - 1];
+    }
+  }
+  std::vector<std::uint32_t> idx(k);
+  std::vector<double> d2(k);
+  const std::size_t got = knn(q, k, idx.data(), d2.data());
+  return got == k ? d2[k - 1] : std::numeric_limits<double>::infinity();
 }
 
 }  // namespace lidarmap

@@ -140,6 +140,20 @@ TEST(NearestGrid, KnnMatchesBruteForceAtAnyDistance) {
       }
     }
   }
+  // The k-th distance alone, by its own shortcut.
+  {
+    const Points2 pts = random_points(400, rng);
+    const NearestGrid grid(pts, 0.05);
+    std::vector<double> scratch;
+    std::uniform_real_distribution<double> u(-3.0, 3.0);
+    for (int t = 0; t < 300; ++t) {
+      const Vec2 x(u(rng), u(rng));
+      std::vector<double> want;
+      for (int i = 0; i < pts.rows(); ++i) want.push_back((pts.row(i).transpose() - x).squaredNorm());
+      std::sort(want.begin(), want.end());
+      for (const std::size_t k : {1u, 10u, 60u}) EXPECT_DOUBLE_EQ(grid.kth_nearest2(x, k, scratch), want[k - 1]);
+    }
+  }
   // Fewer points than asked for: all of them.
   Points2 three(3, 2);
   three << 0, 0, 1, 0, 0, 1;

@@ -84,6 +84,39 @@ def _init_matrix(init) -> np.ndarray:
     return as_matrix(M, "init", (3, 3))
 
 
+def _options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale, trim_fraction,
+             coarse_stride) -> tuple:
+    """The alignment options checked, in the order the core takes them."""
+    if not (
+        type(max_distance) is float and 0.0 < max_distance < math.inf
+        and type(kernel_scale) is float and 0.0 < kernel_scale < math.inf
+        and type(max_iterations) is int and max_iterations >= 0
+        and type(coarse_stride) is int and coarse_stride >= 0
+        and type(tolerance) is float and tolerance >= 0.0
+        and type(step_tolerance) is float and step_tolerance >= 0.0
+        and type(trim_fraction) is float and 0.0 < trim_fraction <= 1.0
+        and method in _METHODS and kernel in _KERNELS
+    ):  # anything but the plain types takes the checks that name the argument
+        if method not in _METHODS:
+            raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+        if kernel not in _KERNELS:
+            raise ValueError(f"kernel must be one of {_KERNELS}, got {kernel!r}")
+        positive(max_distance, "max_distance", "m")
+        positive(kernel_scale, "kernel_scale", "m")
+        if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 0:
+            raise ValueError(f"max_iterations must be a whole number >= 0, got {max_iterations}")
+        if not (0.0 < trim_fraction <= 1.0):
+            raise ValueError(f"trim_fraction must be in (0, 1], got {trim_fraction}")
+        if not (tolerance >= 0.0):
+            raise ValueError(f"tolerance must be >= 0, got {tolerance}")
+        if not (step_tolerance >= 0.0):
+            raise ValueError(f"step_tolerance must be >= 0, got {step_tolerance}")
+        if isinstance(coarse_stride, bool) or int(coarse_stride) != coarse_stride or coarse_stride < 0:
+            raise ValueError(f"coarse_stride must be a whole number >= 0, got {coarse_stride}")
+    return (float(max_distance), int(max_iterations), float(tolerance), float(step_tolerance), method, kernel,
+            float(kernel_scale), float(trim_fraction), int(coarse_stride))
+
+
 class IcpMatcher:
     """A target scan indexed once (kd-tree; normals on first point-to-line use) so that
     several sources can be aligned against it. Thread-safe; the GIL is released.
@@ -126,27 +159,10 @@ class IcpMatcher:
     ) -> IcpResult:
         """Align ``source`` (N, 2, m) to the target; see :func:`icp` for the parameters."""
         src = as_points(source, "source", check_finite=False)  # the core checks
-        if method not in _METHODS:
-            raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
-        if kernel not in _KERNELS:
-            raise ValueError(f"kernel must be one of {_KERNELS}, got {kernel!r}")
-        if not (type(max_distance) is float and 0.0 < max_distance < math.inf):
-            positive(max_distance, "max_distance", "m")
-        if not (type(kernel_scale) is float and 0.0 < kernel_scale < math.inf):
-            positive(kernel_scale, "kernel_scale", "m")
-        if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 0:
-            raise ValueError(f"max_iterations must be a whole number >= 0, got {max_iterations}")
-        if not (0.0 < trim_fraction <= 1.0):
-            raise ValueError(f"trim_fraction must be in (0, 1], got {trim_fraction}")
-        if not (tolerance >= 0.0):
-            raise ValueError(f"tolerance must be >= 0, got {tolerance}")
-        if not (step_tolerance >= 0.0):
-            raise ValueError(f"step_tolerance must be >= 0, got {step_tolerance}")
-        if isinstance(coarse_stride, bool) or int(coarse_stride) != coarse_stride or coarse_stride < 0:
-            raise ValueError(f"coarse_stride must be a whole number >= 0, got {coarse_stride}")
         d = self._m.align(
-            src, _init_matrix(init), float(max_distance), int(max_iterations), float(tolerance), float(step_tolerance),
-            method, kernel, float(kernel_scale), float(trim_fraction), int(coarse_stride),
+            src, _init_matrix(init),
+            *_options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale,
+                      trim_fraction, coarse_stride),
         )
         return IcpResult._from_core(d)
 
@@ -192,8 +208,8 @@ def icp(
     IcpResult, whose ``matrix`` maps source points into the target frame. An empty
     source or target gives ``converged=False`` and the initial guess.
     """
-    return IcpMatcher(target).align(
-        source, init=init, max_distance=max_distance, max_iterations=max_iterations, tolerance=tolerance,
-        step_tolerance=step_tolerance, method=method, kernel=kernel, kernel_scale=kernel_scale,
-        trim_fraction=trim_fraction, coarse_stride=coarse_stride,
-    )
+    tgt = as_points(target, "target", check_finite=False)  # the core checks
+    src = as_points(source, "source", check_finite=False)
+    opts = _options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale,
+                    trim_fraction, coarse_stride)
+    return IcpResult._from_core(_core.IcpMatcher(tgt, 10).align(src, _init_matrix(init), *opts))

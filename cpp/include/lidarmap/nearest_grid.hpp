@@ -66,6 +66,12 @@ class NearestGrid {
   /// point nearer than the k-th found.
   std::size_t knn(const Vec2& q, std::size_t k, std::uint32_t* index, double* dist2) const;
 
+  /// The squared distance from q to its k-th nearest point (k >= 1; infinity when the
+  /// grid holds fewer), exact. Reads the 5x5 block around q's cell as five contiguous
+  /// runs and selects the k-th, which settles it whenever that distance is within the
+  /// block's margin; otherwise asks knn(). `scratch` is the caller's buffer.
+  double kth_nearest2(const Vec2& q, std::size_t k, std::vector<double>& scratch) const;
+
   /// Call f(x, y, index) for every point within sqrt(radius2) of q; radius2 must not
   /// exceed radius()^2.
   template <class F>
