@@ -404,8 +404,20 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
 
   std::vector<double> kth;
   const Eigen::Index stride = std::max<Eigen::Index>(1, n / 32);
+  // The k nearest of a point: the grid when they are within a few of its cells, else the
+  // kd-tree (built on this first need), which finds far neighbours of a sparse map fast.
+  constexpr long kRings = 8;  // 17 x 17 cells at most, about one kd-tree query's cost
+  auto nearest_k = [&](const Vec2& p) {
+    const std::size_t got = knn_grid.knn(p, k, idx.data(), d2.data(), kRings);
+    return got > 0 ? got : tree().knn(p, k, idx.data(), d2.data());
+  };
   std::vector<double> scratch;
-  for (Eigen::Index i = 0; i < n; i += stride) kth.push_back(std::sqrt(knn_grid.kth_nearest2(q.row(i).transpose(), k, scratch)));
+  for (Eigen::Index i = 0; i < n; i += stride) {
+    const Vec2 p = q.row(i).transpose();
+    double kd2 = knn_grid.kth_nearest2(p, k, scratch, kRings);
+    if (kd2 < 0.0) kd2 = d2[nearest_k(p) - 1];
+    kth.push_back(std::sqrt(kd2));
+  }
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());
   const double r = std::max(1.5 * kth[kth.size() * 3 / 4], 1e-6);
   const double r2 = r * r;
@@ -482,7 +494,7 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
     const Vec2 p = q.row(i).transpose();
     if (m.s0 < min_count) {
       m = Moments{0, 0, 0, 0, 0, 0};
-      const std::size_t got = knn_grid.knn(p, k, idx.data(), d2.data());
+      const std::size_t got = nearest_k(p);
       for (std::size_t j = 0; j < got; ++j) {
         const double dx = q(idx[j], 0) - p.x(), dy = q(idx[j], 1) - p.y();
         m.s0 += 1;

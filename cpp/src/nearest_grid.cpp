@@ -56,7 +56,7 @@ NearestGrid::NearestGrid(const PointsRef& points, double radius, std::size_t max
   }
 }
 
-std::size_t NearestGrid::knn(const Vec2& q, std::size_t k, std::uint32_t* index, double* dist2) const {
+std::size_t NearestGrid::knn(const Vec2& q, std::size_t k, std::uint32_t* index, double* dist2, long max_ring) const {
   if (order_.empty() || k == 0 || !q.allFinite()) return 0;
   const double fx = (q.x() - x0_) * inv_cell_, fy = (q.y() - y0_) * inv_cell_;
   if (!(std::abs(fx) < 1e9 && std::abs(fy) < 1e9)) return 0;  // too far out to count cells
@@ -107,12 +107,13 @@ std::size_t NearestGrid::knn(const Vec2& q, std::size_t k, std::uint32_t* index,
     }
     // Ring R covered the whole grid: nothing is left to read.
     if (cx - R <= 0 && cy - R <= 0 && cx + R >= nx_ - 1 && cy + R >= ny_ - 1) break;
+    if (R >= max_ring) return 0;  // not settled within the rings allowed
   }
   return count;
 }
 
-double NearestGrid::kth_nearest2(const Vec2& q, std::size_t k, std::vector<double>& scratch) const {
-  if (k == 0 || order_.size() < k || !q.allFinite()) return std::numeric_limits<double>::infinity();
+double NearestGrid::kth_nearest2(const Vec2& q, std::size_t k, std::vector<double>& scratch, long max_ring) const {
+  if (k == 0 || order_.size() < k || !q.allFinite()) return -1.0;
   const double fx = (q.x() - x0_) * inv_cell_, fy = (q.y() - y0_) * inv_cell_;
   if (std::abs(fx) < 1e9 && std::abs(fy) < 1e9) {
     const long cx = static_cast<long>(std::floor(fx)), cy = static_cast<long>(std::floor(fy));
@@ -135,8 +136,8 @@ double NearestGrid::kth_nearest2(const Vec2& q, std::size_t k, std::vector<doubl
   }
   std::vector<std::uint32_t> idx(k);
   std::vector<double> d2(k);
-  const std::size_t got = knn(q, k, idx.data(), d2.data());
-  return got == k ? d2[k - 1] : std::numeric_limits<double>::infinity();
+  const std::size_t got = knn(q, k, idx.data(), d2.data(), max_ring);
+  return got == k ? d2[k - 1] : -1.0;
 }
 
 }  // namespace lidarmap

@@ -118,8 +118,10 @@ def _options(max_distance, max_iterations, tolerance, step_tolerance, method, ke
 
 
 class IcpMatcher:
-    """A target scan indexed once (kd-tree; normals on first point-to-line use) so that
-    several sources can be aligned against it. Thread-safe; the GIL is released.
+    """A target scan indexed once so that several sources can be aligned against it: the
+    search grid for the first ``max_distance`` asked for (a nanoflann kd-tree for wider
+    gates) and, on first point-to-line use, the local lines. Thread-safe; the GIL is
+    released.
 
     Parameters
     ----------

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "lidarmap/types.hpp"
@@ -63,14 +64,18 @@ class NearestGrid {
   /// The k nearest points to q, nearest first (indices and squared distances); returns
   /// how many were found, fewer than k only when the grid holds fewer points. Exact at
   /// any distance: rings of cells around q are read until no unread cell can hold a
-  /// point nearer than the k-th found.
-  std::size_t knn(const Vec2& q, std::size_t k, std::uint32_t* index, double* dist2) const;
+  /// point nearer than the k-th found. A search not settled after `max_ring` rings
+  /// returns 0, for the caller to ask a structure suited to far neighbours (a kd-tree).
+  std::size_t knn(const Vec2& q, std::size_t k, std::uint32_t* index, double* dist2,
+                  long max_ring = std::numeric_limits<long>::max()) const;
 
-  /// The squared distance from q to its k-th nearest point (k >= 1; infinity when the
-  /// grid holds fewer), exact. Reads the 5x5 block around q's cell as five contiguous
-  /// runs and selects the k-th, which settles it whenever that distance is within the
-  /// block's margin; otherwise asks knn(). `scratch` is the caller's buffer.
-  double kth_nearest2(const Vec2& q, std::size_t k, std::vector<double>& scratch) const;
+  /// The squared distance from q to its k-th nearest point (k >= 1), exact. Reads the
+  /// 5x5 block around q's cell as five contiguous runs and selects the k-th, which
+  /// settles it whenever that distance is within the block's margin; otherwise asks
+  /// knn() with `max_ring`. -1 when that does not settle it either, or the grid holds
+  /// fewer than k points. `scratch` is the caller's buffer.
+  double kth_nearest2(const Vec2& q, std::size_t k, std::vector<double>& scratch,
+                      long max_ring = std::numeric_limits<long>::max()) const;
 
   /// Call f(x, y, index) for every point within sqrt(radius2) of q; radius2 must not
   /// exceed radius()^2.
