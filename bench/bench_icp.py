@@ -4,8 +4,9 @@ Same synthetic scans for every method (about 600 points over 360 degrees, 1 m ra
 10 mm range noise, 200 consecutive pairs 5-30 mm and 0.5-5 degrees apart). Open3D runs
 with one OpenMP thread, max correspondence 40 mm, 500 iterations, identity start, as in
 the thesis. Methods are interleaved pair by pair so that machine load affects all alike.
-lidarmap's time includes indexing the target (kd-tree, grid, normals); Open3D's excludes
-building its point clouds.
+lidarmap's time includes indexing the target (search grid, local lines) and the Python
+wrapper; Open3D's excludes building its point clouds. Machine load moves both: compare the
+ratio within one run, and run it more than once.
 
     python bench/bench_icp.py [--pairs 200] [--repeat 3]
 """

@@ -154,6 +154,20 @@ TEST(NearestGrid, KnnMatchesBruteForceAtAnyDistance) {
       for (const std::size_t k : {1u, 10u, 60u}) EXPECT_DOUBLE_EQ(grid.kth_nearest2(x, k, scratch), want[k - 1]);
     }
   }
+  // A search allowed too few rings says so (0, or -1 for the k-th distance) rather than
+  // answering wrong; allowed enough, it answers as before.
+  {
+    Points2 far(12, 2);
+    for (int i = 0; i < 12; ++i) far.row(i) << 0.1 * i, (i % 2 ? 5.0 : 0.0);  // two rows 5 m apart
+    const NearestGrid grid(far, 0.1);
+    std::uint32_t idx[8];
+    double d2[8];
+    EXPECT_EQ(grid.knn(Vec2(0.0, 0.0), 8, idx, d2, 2), 0u);  // the 8th is on the far row
+    EXPECT_EQ(grid.knn(Vec2(0.0, 0.0), 8, idx, d2, 100), 8u);
+    std::vector<double> scratch;
+    EXPECT_EQ(grid.kth_nearest2(Vec2(0.0, 0.0), 8, scratch, 2), -1.0);
+    EXPECT_DOUBLE_EQ(grid.kth_nearest2(Vec2(0.0, 0.0), 8, scratch), d2[7]);
+  }
   // Fewer points than asked for: all of them.
   Points2 three(3, 2);
   three << 0, 0, 1, 0, 0, 1;
