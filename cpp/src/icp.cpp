@@ -52,6 +52,30 @@ double kernel_weight(RobustKernel k, double scale, double r) {
 
 Mat3 make_transform(double x, double y, double theta) { return Pose2(x, y, theta).matrix(); }
 
+// Point-to-line normal equations, summed by hand: the six distinct entries of
+// sum w J J^T for J = (nx, ny, jz), and sum w J r.
+struct LineNormalEquations {
+  double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0, g0 = 0, g1 = 0, g2 = 0, sse = 0;
+  void add(double nx, double ny, double jz, double w, double r) {
+    const double wx = w * nx, wy = w * ny, wz = w * jz;
+    h00 += wx * nx;
+    h01 += wx * ny;
+    h02 += wx * jz;
+    h11 += wy * ny;
+    h12 += wy * jz;
+    h22 += wz * jz;
+    g0 += wx * r;
+    g1 += wy * r;
+    g2 += wz * r;
+    sse += w * r * r;
+  }
+  Eigen::Matrix3d H() const {
+    Eigen::Matrix3d m;
+    m << h00, h01, h02, h01, h11, h12, h02, h12, h22;
+    return m;
+  }
+};
+
 class Aligner {
  public:
   Aligner(const Points2& target, const KdTree2* tree, const NearestGrid* grid, const Points2* normals,
@@ -194,8 +218,8 @@ class Aligner {
     Vec2 c = Vec2::Zero();
     for (std::size_t k = 0; k < n; ++k) c += moved_.row(corr_[k].source).transpose();
     c /= static_cast<double>(n);
-    // The normal equations' six distinct entries and the gradient, summed by hand.
-    double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0, g0 = 0, g1 = 0, g2 = 0, spread = 0;
+    LineNormalEquations ne;
+    double spread = 0;
     const Points2& nrm = *normals_;
     const Points2& line = *lines_;
     const bool robust = opt_.kernel != RobustKernel::None;
@@ -208,21 +232,11 @@ class Aligner {
       const double jz = -nx * qy + ny * qx;
       double w = (*line_w_)[cr.target];
       if (robust) w *= kernel_weight(opt_.kernel, opt_.kernel_scale, r);
-      const double wx = w * nx, wy = w * ny, wz = w * jz;
-      h00 += wx * nx;
-      h01 += wx * ny;
-      h02 += wx * jz;
-      h11 += wy * ny;
-      h12 += wy * jz;
-      h22 += wz * jz;
-      g0 += wx * r;
-      g1 += wy * r;
-      g2 += wz * r;
+      ne.add(nx, ny, jz, w, r);
       spread += std::sqrt(qx * qx + qy * qy);
     }
-    Eigen::Matrix3d H;
-    H << h00, h01, h02, h01, h11, h12, h02, h12, h22;
-    const Eigen::Vector3d g(g0, g1, g2);
+    Eigen::Matrix3d H = ne.H();
+    const Eigen::Vector3d g(ne.g0, ne.g1, ne.g2);
     spread /= static_cast<double>(n);  // mean distance of the matched points from their centroid
     // A touch of damping keeps a degenerate geometry (a straight wall) solvable.
     H.diagonal().array() += 1e-9 * std::max(1.0, H.trace());
@@ -250,27 +264,19 @@ class Aligner {
     double sse = 0.0;
     std::size_t dof = 0;
     if (opt_.method == IcpMethod::PointToLine) {
-      // d(R p + t)/d theta = perp(R p) = perp(moved - t); the six distinct entries by hand.
+      // d(R p + t)/d theta = perp(R p) = perp(moved - t).
       const double tx = T(0, 2), ty = T(1, 2);
-      double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0;
+      LineNormalEquations ne;
       const Points2& nrm = *normals_;
       const Points2& line = *lines_;
       for (const auto& c : corr_) {
         const double px = moved_(c.source, 0), py = moved_(c.source, 1);
         const double nx = nrm(c.target, 0), ny = nrm(c.target, 1);
         const double r = nx * (px - line(c.target, 0)) + ny * (py - line(c.target, 1));
-        const double jz = -nx * (py - ty) + ny * (px - tx);
-        const double w = (*line_w_)[c.target];
-        const double wx = w * nx, wy = w * ny, wz = w * jz;
-        h00 += wx * nx;
-        h01 += wx * ny;
-        h02 += wx * jz;
-        h11 += wy * ny;
-        h12 += wy * jz;
-        h22 += wz * jz;
-        sse += w * r * r;
+        ne.add(nx, ny, -nx * (py - ty) + ny * (px - tx), (*line_w_)[c.target], r);
       }
-      H << h00, h01, h02, h01, h11, h12, h02, h12, h22;
+      H = ne.H();
+      sse = ne.sse;
       dof = n;
     } else {
       for (const auto& c : corr_) {
