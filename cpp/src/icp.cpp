@@ -381,9 +381,9 @@ const Eigen::VectorXd& IcpMatcher::line_weights() const {
 // neighbour distance over a sample of points (k = normal_neighbors; exact kNN on a grid),
 // so that r adapts to the scan's density.
 // - A target in scan order (nine in ten consecutive points within r of each other, as a
-//   LiDAR delivers a scan): the run of the scan around the point whose ends lie within
-//   r of it, its sums from prefix sums; a run does not reach across a gap to another
-//   object, as a radius would.
+//   LiDAR delivers a scan): the run of the scan around the point, each of its points
+//   within r of it (at most max(64, 4k) either side), its sums from prefix sums; a run
+//   does not reach across a gap to another object, as a radius would.
 // - Any other target (a local map, a shuffled cloud): the points within r (PCL-style
 //   radius normals), gathered pair by pair on a uniform grid of cell r, each pair once
 //   for both of its points.
@@ -439,10 +439,18 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
 
   // An ordered scan (consecutive points within r of each other, as a LiDAR delivers
   // them): each point's neighbourhood is the run of the scan around it whose ends lie
-  // within r of it, found with two pointers that only move forward, its sums from
-  // prefix sums: a constant cost per point.
+  // within r of it and which crosses no step longer than r, found with two pointers
+  // that only move forward and summed from prefix sums: a constant cost per point. One
+  // sweep orders its points by bearing, so two points near each other are either near
+  // in the sweep or separated by a jump in range; a run that crosses no jump therefore
+  // holds only points near its own (a local map, one sweep after another, is not taken
+  // for a scan: too many of its steps are jumps).
+  std::vector<char> step_ok(static_cast<std::size_t>(std::max<Eigen::Index>(n - 1, 0)));
   std::size_t close_steps = 0;
-  for (Eigen::Index i = 0; i + 1 < n; ++i) close_steps += (q.row(i + 1) - q.row(i)).squaredNorm() <= r2;
+  for (Eigen::Index i = 0; i + 1 < n; ++i) {
+    step_ok[static_cast<std::size_t>(i)] = (q.row(i + 1) - q.row(i)).squaredNorm() <= r2;
+    close_steps += step_ok[static_cast<std::size_t>(i)];
+  }
   const bool ordered = n >= 2 * static_cast<Eigen::Index>(k) && close_steps * 10 >= 9 * static_cast<std::size_t>(n - 1);
   if (ordered) {
     // Prefix sums relative to the first point (for accuracy), P[j] = sum over [0, j).
@@ -454,11 +462,13 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
       P[static_cast<std::size_t>(j) + 1] = {a.s0 + 1, a.sx + x, a.sy + y, a.sxx + x * x, a.sxy + x * y, a.syy + y * y};
     }
     auto near = [&](Eigen::Index a, Eigen::Index b) { return (q.row(a) - q.row(b)).squaredNorm() <= r2; };
-    Eigen::Index lo = 0, hi = 0;
+    Eigen::Index lo = 0, hi = 0, segment = 0;  // segment: the first point after the last jump
     for (Eigen::Index i = 0; i < n; ++i) {
+      if (i > 0 && !step_ok[static_cast<std::size_t>(i - 1)]) segment = i;
+      if (lo < segment) lo = segment;
       if (hi < i) hi = i;
       while (hi > i && !near(hi, i)) --hi;
-      while (hi + 1 < n && near(hi + 1, i)) ++hi;
+      while (hi + 1 < n && step_ok[static_cast<std::size_t>(hi)] && near(hi + 1, i)) ++hi;
       while (lo < i && !near(lo, i)) ++lo;
       const Moments& A = P[static_cast<std::size_t>(lo)];
       const Moments& B = P[static_cast<std::size_t>(hi) + 1];

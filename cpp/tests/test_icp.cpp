@@ -257,6 +257,17 @@ TEST(Icp, LocalLinesOfAnOrderedScanDoNotReachAcrossAGap) {
     EXPECT_NEAR(std::abs(m.normals()(i, 1)), 1.0, 1e-9) << i;  // horizontal wall: normal along y
     EXPECT_NEAR(m.line_points()(i, 1), 0.0, 1e-9) << i;         // on its own wall
   }
+  // A sweep that leaves the near wall for a far one and comes back (an occluder's far side
+  // seen between): the runs never cross the jumps, so no near-wall line leans towards the
+  // far wall, even at the points where the sweep returns.
+  Points2 sweep(3 * 100, 2);
+  for (int i = 0; i < 100; ++i) {
+    sweep.row(i) << -1.0 + 0.01 * i, 0.0;        // near wall, left part
+    sweep.row(100 + i) << -0.5 + 0.01 * i, 0.02;  // far wall, 20 mm behind, within the radius
+    sweep.row(200 + i) << 0.0 + 0.01 * i, 0.0;    // near wall again
+  }
+  const IcpMatcher w(sweep);
+  for (const int i : {95, 99, 200, 204, 295}) EXPECT_NEAR(w.line_points()(i, 1), 0.0, 1e-9) << i;
   // The same points shuffled: radius neighbourhoods, whose centroids fall between walls.
   std::mt19937 rng(19);
   std::vector<int> perm(2 * n);
