@@ -381,9 +381,9 @@ const Eigen::VectorXd& IcpMatcher::line_weights() const {
 // neighbour distance over a sample of points (k = normal_neighbors; exact kNN on a grid),
 // so that r adapts to the scan's density.
 // - A target in scan order (nine in ten consecutive points within r of each other, as a
-//   LiDAR delivers a scan): the run of the scan around the point, each of its points
-//   within r of it (at most max(64, 4k) either side), its sums from prefix sums; a run
-//   does not reach across a gap to another object, as a radius would.
+//   LiDAR delivers a scan): the run of the scan around the point whose ends lie within r
+//   of it and which crosses no step longer than r, its sums from prefix sums; a run does
+//   not reach across a gap to another object, as a radius would.
 // - Any other target (a local map, a shuffled cloud): the points within r (PCL-style
 //   radius normals), gathered pair by pair on a uniform grid of cell r, each pair once
 //   for both of its points.
