@@ -421,7 +421,7 @@ void IcpMatcher::estimate_lines(const NearestGrid* search) const {
   for (Eigen::Index i = 0; i < n; i += stride) {
     const Vec2 p = q.row(i).transpose();
     double kd2 = knn_grid.kth_nearest2(p, k, scratch, kRings);
-    if (kd2 < 0.0) kd2 = d2[nearest_k(p) - 1];
+    if (kd2 < 0.0) kd2 = d2[tree().knn(p, k, idx.data(), d2.data()) - 1];  // the grid already gave up
     kth.push_back(std::sqrt(kd2));
   }
   std::nth_element(kth.begin(), kth.begin() + static_cast<std::ptrdiff_t>(kth.size() * 3 / 4), kth.end());

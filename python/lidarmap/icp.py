@@ -19,6 +19,7 @@ from .se2 import matrix_to_pose, pose_to_matrix
 __all__ = ["IcpMatcher", "IcpResult", "icp"]
 
 _METHODS = ("point_to_point", "point_to_line")
+_NORMAL_NEIGHBORS = 10  # the default neighbourhood of the local lines, points
 _KERNELS = ("none", "huber", "cauchy", "tukey")
 
 
@@ -129,7 +130,7 @@ class IcpMatcher:
     normal_neighbors : neighbours used to estimate each target normal (point-to-line).
     """
 
-    def __init__(self, target, *, normal_neighbors: int = 10):
+    def __init__(self, target, *, normal_neighbors: int = _NORMAL_NEIGHBORS):
         if int(normal_neighbors) < 2:
             raise ValueError(f"normal_neighbors must be >= 2, got {normal_neighbors}")
         self._target = as_points(target, "target", check_finite=False)  # the core checks
@@ -214,4 +215,4 @@ def icp(
     src = as_points(source, "source", check_finite=False)
     opts = _options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale,
                     trim_fraction, coarse_stride)
-    return IcpResult._from_core(_core.IcpMatcher(tgt, 10).align(src, _init_matrix(init), *opts))
+    return IcpResult._from_core(_core.IcpMatcher(tgt, _NORMAL_NEIGHBORS).align(src, _init_matrix(init), *opts))

@@ -90,7 +90,7 @@ class NearestGrid {
   /// Call f(k, l, dx, dy) once for every pair of stored points k != l within
   /// sqrt(radius2) of each other (radius2 must not exceed radius()^2), (dx, dy) being
   /// point l minus point k. k and l are positions in the grid's own order, cell by cell:
-  /// see original_index() and sorted_point(). Each cell is paired with itself and four
+  /// see original_index(). Each cell is paired with itself and four
   /// of its eight neighbours, so that every pair is seen once: half the distance tests of
   /// a radius query per point.
   template <class F>
@@ -122,8 +122,6 @@ class NearestGrid {
 
   /// The original index of the point at position k of the grid's order.
   std::uint32_t original_index(std::uint32_t k) const { return order_[k]; }
-  /// The point at position k of the grid's order.
-  Vec2 sorted_point(std::uint32_t k) const { return Vec2(xy_[2 * k], xy_[2 * k + 1]); }
 
   /// The largest query radius, m (the cell size).
   double radius() const { return cell_; }
