@@ -51,6 +51,8 @@ from ..core.icp import IcpMatcher
 from ..core.se2 import _between, _compose, _pose_of, compose, inverse, pose_to_matrix, wrap_angle
 from ..io.recording import LidarSamples, Recording
 from .assembly import RevolutionAssembler, deskew
+from ._rows import Rows
+from .keyframes import KeyframeScans
 from .matching import LOST_AFTER, LocalMap, ScanMatcher
 from .motion import CONSTANT_VELOCITY_NOISE, MotionInput, increment_sigmas
 from .policy import FilterPolicy
@@ -148,9 +150,9 @@ class Mapper:
         # State.
         self._dead_reckoning = self.start.copy()  # the "predicted" pose: control input alone
         self._t: Optional[float] = None  # time the filter's state refers to, s
-        self._predicted: List[List[float]] = []
-        self._corrected: List[List[float]] = []
-        self._covariances: List[np.ndarray] = []
+        self._predicted = Rows(4)  # [t, x, y, theta] per revolution
+        self._corrected = Rows(4)
+        self._covariances = Rows(9)  # the EKF's P, row-major
         self._failures = 0  # scans in a row without an acceptable alignment
         self._held: List[np.ndarray] = []  # sparse revolutions' points (map frame) awaiting the next
         self._previous_points: Optional[np.ndarray] = None  # scan to scan
@@ -158,10 +160,10 @@ class Mapper:
         self._last_log_odometry: Optional[np.ndarray] = None
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
-        # Loop closure (config.loop.enabled): every revolution's points in its sensor frame,
-        # and which revolutions became keyframes.
-        self._revolution_points: List[np.ndarray] = []
-        self._keyframe_revolution: List[int] = []
+        # Loop closure (config.loop.enabled): the keyframes' scans and merged views, to
+        # search for loops and draw the map again (memory grows with the keyframes, not time).
+        self.keyframes = KeyframeScans(0.5 * c.grid.resolution, 2.0 * c.grid.resolution)
+        self._new_keyframe = False
         self._optimized: Optional[np.ndarray] = None
         self.loop_result = None
 
@@ -175,12 +177,12 @@ class Mapper:
     @property
     def predicted(self) -> np.ndarray:
         """Dead reckoning of the control input alone, (N, 4) rows [t s, x m, y m, theta rad], one per revolution."""
-        return np.array(self._predicted, dtype=np.float64).reshape(-1, 4)
+        return self._predicted.array()
 
     @property
     def corrected(self) -> np.ndarray:
         """The EKF's trajectory, (N, 4) rows [t s, x m, y m, theta rad], one per revolution."""
-        return np.array(self._corrected, dtype=np.float64).reshape(-1, 4)
+        return self._corrected.array()
 
     @property
     def optimized(self) -> Optional[np.ndarray]:
@@ -191,13 +193,13 @@ class Mapper:
     @property
     def covariances(self) -> np.ndarray:
         """The EKF's covariance after each revolution, (N, 3, 3)."""
-        return np.array(self._covariances, dtype=np.float64).reshape(-1, 3, 3)
+        return self._covariances.array().reshape(-1, 3, 3)
 
     @property
     def nis(self) -> np.ndarray:
         """NIS of every filter update, (K, 3) rows [t s, NIS, dof]: dof 3 for a pose
         observation, 1 for a gyro heading (for consistency checks: NIS ~ chi^2(dof))."""
-        return np.array(self.policy.nis, dtype=np.float64).reshape(-1, 3)
+        return self.policy.nis.array()
 
     @property
     def pose(self) -> np.ndarray:
@@ -304,10 +306,13 @@ class Mapper:
         if len(pts):
             self.grid.insert(pose, pts)
         if c.loop.enabled and c.icp.mode == "scan_to_map":
-            self._revolution_points.append(pts)
-        self._predicted.append([t, *self._dead_reckoning])
-        self._corrected.append([t, *pose])
-        self._covariances.append(self.ekf.P)
+            if self._new_keyframe:
+                self.keyframes.add_keyframe(len(self._corrected), pose, pts)
+                self._new_keyframe = False
+            self.keyframes.add_revolution(len(self._corrected), pose, pts)
+        self._predicted.append((t, *self._dead_reckoning))
+        self._corrected.append((t, *pose))
+        self._covariances.append(self.ekf.P.ravel())
         return trusted
 
     def _accumulate(self, pts: np.ndarray, t: float) -> bool:
@@ -352,8 +357,7 @@ class Mapper:
         pose = self.ekf.x
         if self.local_map.wants(pose, trusted):
             self.local_map.add(pose, pts)
-            if self.config.loop.enabled:
-                self._keyframe_revolution.append(len(self._corrected))  # this revolution's index
+            self._new_keyframe = self.config.loop.enabled
             self.stats.keyframes += 1
         return trusted
 
@@ -474,12 +478,12 @@ class Mapper:
         from .loops import close_loops
 
         c = self.config
-        if not c.loop.enabled or c.icp.mode != "scan_to_map" or not self._keyframe_revolution:
+        if not c.loop.enabled or c.icp.mode != "scan_to_map" or not len(self.keyframes):
             return None
         corrected = self.corrected
-        kf = np.asarray(self._keyframe_revolution, dtype=np.intp)
+        kf = np.asarray(self.keyframes.revolutions, dtype=np.intp)
         est = corrected[kf, 1:]
-        res = close_loops(est, [self._revolution_points[r] for r in kf], c.loop)
+        res = close_loops(est, self.keyframes.scans, c.loop)
         self.loop_result = res
         self.stats.loop_closures = len(res.closures)
         opt = corrected.copy()
@@ -491,9 +495,10 @@ class Mapper:
         self._optimized = opt
         if res.closures:
             grid = self._new_grid()
-            for row, pts in zip(opt, self._revolution_points):
-                if len(pts):
-                    grid.insert(row[1:], pts)
+            for r, pts in self.keyframes.before_first():
+                grid.insert(opt[r, 1:], pts)
+            for pose, pts in self.keyframes.views(np.asarray(res.poses)):
+                grid.insert(pose, pts)
             self.grid = grid
         return res
 

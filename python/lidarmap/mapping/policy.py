@@ -12,7 +12,7 @@
 from __future__ import annotations
 
 import math
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from ..config import MapperConfig
 from ..core.ekf import EKF
 from ..core.icp import IcpResult
 from ..core.se2 import _between, _pose_of
+from ._rows import Rows
 
 __all__ = ["FilterPolicy"]
 
@@ -35,7 +36,7 @@ class FilterPolicy:
         self.config = config
         self.ekf = ekf
         self.heading_at = heading_at
-        self.nis: List[Tuple[float, float, int]] = []
+        self.nis = Rows(3)  # (t s, NIS, dof) per update
         self.gyro_updates = 0
 
     def observation_noise(self, r: IcpResult) -> np.ndarray:
@@ -68,7 +69,7 @@ class FilterPolicy:
             z = np.array([0.0, 0.0, z[2] if heading is None else heading])
         elif e.heading_from == "gyro" and heading is not None:
             z = np.array([z[0], z[1], heading])
-        self.nis.append((t, self.ekf.update(np.asarray(z, dtype=np.float64), R), 3))
+        self.nis.append((t, self.ekf.update(np.asarray(z, dtype=np.float64), R), 3.0))
         if e.gyro_variance is not None and e.heading_from == "icp+gyro" and heading is not None:
-            self.nis.append((t, self.ekf.update_heading(heading, e.gyro_variance), 1))
+            self.nis.append((t, self.ekf.update_heading(heading, e.gyro_variance), 1.0))
             self.gyro_updates += 1
