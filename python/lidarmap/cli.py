@@ -3,7 +3,8 @@
     lidarmap demo [--scenario thesis-b] [--seed 0] [--preset default] [--config FILE] [--out DIR] [--no-window]
     lidarmap replay LOG [--format F] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
                     [--salvage] [--max-log-bytes SIZE] [--max-line-bytes SIZE] [--max-chunk-bytes SIZE]
-    lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE]
+    lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE] [--no-align] [--delta D] [--delta-unit f|m]
+                  [--all-pairs] [--t-max-diff S]
 
 Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, the robot
 link's ``run``, ``teleop`` and ``sim-robot`` (their options from :mod:`lidarmap.link.cli`),
@@ -174,7 +175,8 @@ def cmd_eval(args) -> int:
     if not args.relations and not args.groundtruth:
         print("eval: give --relations and/or --groundtruth", file=sys.stderr)
         return 2
-    res = evaluate(args.trajectory, relations=args.relations, groundtruth=args.groundtruth)
+    res = evaluate(args.trajectory, relations=args.relations, groundtruth=args.groundtruth, max_dt=args.t_max_diff,
+                   align=not args.no_align, rpe_delta=args.delta, rpe_unit=args.delta_unit, all_pairs=args.all_pairs)
     print(json.dumps(res, indent=2, default=float))
     return 0
 
@@ -215,7 +217,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate a TUM trajectory (ATE/RPE, Kummerle relations)")
     p.add_argument("trajectory", help="TUM file, e.g. trajectory_corrected.tum")
     p.add_argument("--relations", help="a .relations file (Kummerle et al. 2009)")
-    p.add_argument("--groundtruth", help="a TUM file or a log with reference poses")
+    p.add_argument("--groundtruth", help="a TUM file or a log with reference poses: ATE and RPE as evo_ape / evo_rpe give them")
+    p.add_argument("--no-align", action="store_true", help="ATE without evo's --align (SE(3) Umeyama, no scale)")
+    p.add_argument("--delta", type=float, default=1, help="RPE pair spacing, as evo_rpe's --delta (default: %(default)s)")
+    p.add_argument("--delta-unit", choices=["f", "m"], default="f", help="RPE spacing in frames or metres (default: %(default)s)")
+    p.add_argument("--all-pairs", action="store_true", help="RPE over all pairs, as evo_rpe's --all_pairs")
+    p.add_argument("--t-max-diff", type=float, metavar="S",
+                   help="largest stamp difference of associated poses, s (default: 0.01 as evo's --t_max_diff; 0.001 for relations)")
     p.set_defaults(func=cmd_eval)
 
     link = _shipped("lidarmap.link.cli")

@@ -91,7 +91,8 @@ def write_tum(path, trajectory) -> None:
 def read_tum(path) -> np.ndarray:
     """Read a TUM trajectory file into (N, 4) [t s, x m, y m, theta rad].
 
-    theta is the yaw of the quaternion, atan2(2 (qw qz + qx qy), 1 - 2 (qy^2 + qz^2)); z and
+    theta is the yaw of the quaternion, atan2(2 (qw qz + qx qy), qw^2 + qx^2 - qy^2 - qz^2)
+    (the same for a quaternion rounded off its unit length as for the unit one); z and
     any roll and pitch are dropped. Lines starting with ``#`` are comments. A line without
     8 numbers or with a zero quaternion raises LogFormatError with its line number.
     """
@@ -105,7 +106,7 @@ def read_tum(path) -> np.ndarray:
         t, x, y, _, qx, qy, qz, qw = numbers(toks, path, lineno, "TUM pose")
         if qx * qx + qy * qy + qz * qz + qw * qw == 0.0:
             raise LogFormatError(path, lineno, "the quaternion is zero")
-        rows.append((t, x, y, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))))
+        rows.append((t, x, y, math.atan2(2.0 * (qw * qz + qx * qy), qw * qw + qx * qx - qy * qy - qz * qz)))
     if not rows:
         raise LogFormatError(path, None, "no poses: empty TUM file")
     return np.array(rows)
@@ -481,7 +482,7 @@ MIN_PAIRED = 0.9
 
 
 def evaluate(trajectory_path, *, relations=None, groundtruth=None, max_dt: float | None = None,
-             align: bool = True, rpe_delta: float = 1, rpe_unit: str = "frames") -> dict:
+             align: bool = True, rpe_delta: float = 1, rpe_unit: str = "frames", all_pairs: bool = False) -> dict:
     """Evaluate a TUM trajectory file; returns plain numbers (m, deg) for printing or JSON.
 
     Parameters
@@ -490,10 +491,14 @@ def evaluate(trajectory_path, *, relations=None, groundtruth=None, max_dt: float
     relations : a Kümmerle ``.relations`` file -> ``result["relations"]`` (relation_error).
     groundtruth : a TUM file (``.tum`` / ``.txt``) or any log that lidarmap.io reads with
         reference poses (e.g. the Intel / ACES corrected logs) -> ``result["ate"]`` and
-        ``result["rpe"]``.
-    max_dt : association tolerance, s (default 0.001 for relations, 0.01 for ATE / RPE).
-    align : SE(2)-align before the ATE.
-    rpe_delta, rpe_unit : RPE pair spacing (see rpe).
+        ``result["rpe"]``, with evo's conventions (:mod:`lidarmap.accuracy.evo_compat`):
+        the numbers ``evo_ape tum GT TRAJ [--align]`` and ``evo_rpe tum GT TRAJ --delta D
+        --delta_unit f|m [--all_pairs]`` print, each named in its ``definition``.
+    max_dt : association tolerance, s (default 0.001 for relations; evo's --t_max_diff
+        0.01 for ATE / RPE).
+    align : SE(3) Umeyama alignment (evo's ``--align``) before the ATE.
+    rpe_delta, rpe_unit, all_pairs : RPE pair spacing, in "frames" ("f") or "m", and
+        evo's ``--all_pairs``.
     """
     traj = read_tum(trajectory_path)
     result: dict = {"trajectory": str(trajectory_path), "poses": int(traj.shape[0])}
@@ -504,21 +509,33 @@ def evaluate(trajectory_path, *, relations=None, groundtruth=None, max_dt: float
                              f"{trajectory_path} (needed {MIN_PAIRED:.0%}): are they stamped on the same clock?")
         result["relations"] = {"file": str(relations), **r.summary()}
     if groundtruth is not None:
-        ref = _reference_trajectory(groundtruth)
-        dt = 0.05 if max_dt is None else max_dt
-        if align:
-            a = trajectory_ate(traj, ref, max_dt=dt, min_fraction=MIN_PAIRED)
-        else:
-            a = ate(traj, ref, align=False, max_dt=dt, interpolate=True)
-        p = rpe(traj, ref, delta=rpe_delta, unit=rpe_unit, max_dt=dt, interpolate=True)
-        result["ate"] = {"file": str(groundtruth), "definition": ATE_DEFINITION if align else "ATE without alignment",
-                         "aligned": bool(align), "alignment": a.alignment.tolist(),
-                         "matched": a.matched, "poses": int(traj.shape[0]),
-                         **{f"{k}_m": v for k, v in asdict(a.translation).items() if k != "count"}}
-        result["rpe"] = {"delta": p.delta, "unit": p.unit, "pairs": p.pairs,
-                         **{f"translation_{k}_m": v for k, v in asdict(p.translation).items() if k != "count"},
-                         **{f"rotation_{k}_deg": v for k, v in asdict(p.rotation).items() if k != "count"}}
+        result.update(_evo_metrics(traj, _reference_trajectory(groundtruth), str(groundtruth), trajectory_path,
+                                   0.01 if max_dt is None else max_dt, align, rpe_delta, rpe_unit, all_pairs))
     return result
+
+
+def _evo_metrics(traj, ref, gt_name, traj_name, max_diff, align, delta, unit, all_pairs) -> dict:
+    from .evo_compat import evo_ape, evo_rpe, stats_dict
+
+    units = {"frames": "f", "f": "f", "m": "m"}
+    if unit not in units:
+        raise ValueError(f"rpe_unit must be 'frames' ('f') or 'm', got {unit!r}")
+    a = evo_ape(traj, ref, align=align, max_diff=max_diff)
+    needed = MIN_PAIRED * min(len(traj), len(ref))
+    if a.matched < needed:
+        raise ValueError(f"only {a.matched} poses of {traj_name} pair with {gt_name} within {max_diff} s "
+                         f"(needed {math.ceil(needed)}): is it the right reference, on the same clock?")
+    T = a.alignment
+    p = evo_rpe(traj, ref, delta=delta, unit=units[unit], all_pairs=all_pairs, max_diff=max_diff)
+    return {
+        "ate": {"file": gt_name, "definition": a.definition, "aligned": bool(align),
+                "alignment": [float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])],
+                "turned_over": bool(T[2, 2] < 0.0), "matched": a.matched, "poses": int(traj.shape[0]),
+                **stats_dict(a.stats, "m")},
+        "rpe": {"definition": p.definition, "delta": float(delta), "unit": "frames" if units[unit] == "f" else "m",
+                "all_pairs": bool(all_pairs), "pairs": p.pairs,
+                **stats_dict(p.translation, "m", "translation_"), **stats_dict(p.rotation, "deg", "rotation_")},
+    }
 
 
 def _reference_trajectory(groundtruth) -> np.ndarray:
