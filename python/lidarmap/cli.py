@@ -1,12 +1,14 @@
 """The ``lidarmap`` command line.
 
     lidarmap demo [--scenario thesis-b] [--seed 0] [--preset default] [--config FILE] [--out DIR] [--no-window]
-    lidarmap replay LOG [--format F] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
+    lidarmap replay LOG|BAG [--format F] [--scan-topic T] [--odom-topic T] [--imu-topic T] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
                     [--salvage] [--max-log-bytes SIZE] [--max-line-bytes SIZE] [--max-chunk-bytes SIZE]
     lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE] [--no-align] [--delta D] [--delta-unit f|m]
                   [--all-pairs] [--t-max-diff S]
+    lidarmap export-bag OUT [--scenario NAME | --log FILE.lmlog] [--storage sqlite3|mcap] [--inputs-only]
 
-Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, the robot
+Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, ``export-bag``
+(:mod:`lidarmap.io.bag_cli`), the robot
 link's ``run``, ``teleop`` and ``sim-robot`` (their options from :mod:`lidarmap.link.cli`),
 and the thesis's ``figures`` and ``tune`` (options from :mod:`lidarmap.thesis.figures` and
 :mod:`lidarmap.thesis.tuning`). A command whose module is not shipped is left out.
@@ -136,7 +138,11 @@ def cmd_replay(args) -> int:
     from .io.lmlog import salvaging
     from .mapping.pipeline import replay
 
-    open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
+    from .io.bag_cli import topics_of
+    from .io.rosbag import is_rosbag
+
+    if not is_rosbag(args.log):  # a ROS 2 bag is a directory
+        open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
     config = _config(args)
     limits = {k: v for k, v in (("max_total_bytes", args.max_log_bytes), ("max_line_bytes", args.max_line_bytes),
                                 ("max_chunk_bytes", args.max_chunk_bytes)) if v is not None}
@@ -146,7 +152,7 @@ def cmd_replay(args) -> int:
     with warnings.catch_warnings(record=True) as caught, read_limits(**limits), salvaging(args.salvage):
         warnings.simplefilter("always", RuntimeWarning)
         run = replay(args.log, config=config, format=args.format, max_scans=args.max_scans, progress=True,
-                     scan_period=args.scan_period)
+                     scan_period=args.scan_period, topics=topics_of(args))
     for w in caught:  # what was skipped or repaired in the log, one line each
         if issubclass(w.category, RuntimeWarning):
             print(f"lidarmap replay: warning: {w.message}", file=sys.stderr)
@@ -195,9 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mapping_options(p, "out/demo")
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("replay", help="map a recorded log (lidarmap, CARMEN, BreezySLAM, X4 dataset)")
-    p.add_argument("log", help="the log file (gzip or not)")
-    p.add_argument("--format", help="carmen, breezyslam, x4 or lidarmap (default: detected)")
+    p = sub.add_parser("replay", help="map a recorded log (lidarmap, CARMEN, BreezySLAM, X4 dataset, ROS 1/2 bag)")
+    p.add_argument("log", help="the log file (gzip or not), a ROS 1 .bag or a ROS 2 bag directory")
+    p.add_argument("--format", help="carmen, breezyslam, x4, lidarmap or rosbag (default: detected)")
     p.add_argument("--max-scans", type=_positive_int, help="stop after this many scans (>= 1)")
     p.add_argument("--salvage", action="store_true",
                    help="read past damaged chunks of a lidarmap log: recover every later intact chunk and report "
@@ -212,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scan-period", type=float, metavar="S",
                    help="seconds between scans, used when the log's stamps are unusable (default: from the log, else 0.1)")
     _add_mapping_options(p, "out/replay")
+    from .io.bag_cli import add_export_bag_command, add_topic_options
+
+    add_topic_options(p)
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("eval", help="evaluate a TUM trajectory (ATE/RPE, Kummerle relations)")
@@ -225,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-max-diff", type=float, metavar="S",
                    help="largest stamp difference of associated poses, s (default: 0.01 as evo's --t_max_diff; 0.001 for relations)")
     p.set_defaults(func=cmd_eval)
+
+    add_export_bag_command(sub)
 
     link = _shipped("lidarmap.link.cli")
     if link is not None:

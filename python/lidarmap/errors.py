@@ -34,6 +34,7 @@ __all__ = [
     "LogLimitError",
     "MapFileError",
     "NumericalError",
+    "MissingExtraError",
 ]
 
 
@@ -105,3 +106,8 @@ class MapFileError(Error, ValueError):
 class LinkError(Error, OSError):
     """A failure of the robot link: the serial port, the frame protocol, a device that
     does not answer."""
+
+
+class MissingExtraError(Error, ImportError):
+    """An optional feature whose package is not installed; the message says which extra to
+    install (e.g. ``pip install 'lidarmap[ros]'`` for ROS bags)."""

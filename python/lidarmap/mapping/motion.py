@@ -109,6 +109,28 @@ class MotionInput:
         for t0, t1, vv, ww in zip(t[:-1][ok], t[1:][ok], v, w):
             self.intervals.append((float(t0), float(t1), float(vv), float(ww)))
 
+    def take_velocities(self, t, v, omega) -> None:
+        """Wheel odometry given as velocities (a ROS ``nav_msgs/Odometry``'s twist): reading k
+        is the motion (v m/s, omega rad/s) since reading k-1, so that it makes the interval
+        (t[k-1], t[k]) as two encoder readings do. Like the encoders, the first reading
+        replaces the commanded motion for good."""
+        t = np.asarray(t, dtype=np.float64)
+        if t.size == 0:
+            return
+        if not self.have_encoders:
+            self.have_encoders = True
+            self.intervals.clear()
+            self.command = None
+        v = np.asarray(v, dtype=np.float64)
+        w = np.asarray(omega, dtype=np.float64)
+        prev = getattr(self, "_last_velocity_t", None)
+        if prev is not None:
+            t = np.r_[prev, t]
+            v, w = np.r_[0.0, v], np.r_[0.0, w]
+        self._last_velocity_t = float(t[-1])
+        for k in np.nonzero(np.diff(t) > 0)[0] + 1:
+            self.intervals.append((float(t[k - 1]), float(t[k]), float(v[k]), float(w[k])))
+
     def take_gyro(self, gyro) -> None:
         """Gyro yaw readings (rad in [0, 2 pi) from the ESP32), unwrapped across chunks."""
         if len(gyro) == 0:

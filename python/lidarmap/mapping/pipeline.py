@@ -94,7 +94,7 @@ def adapt_to_sensor(config: MapperConfig, sensor) -> MapperConfig:
 
 def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, format: Optional[str] = None,
            adapt: bool = True, max_scans: Optional[int] = None, progress: bool = False,
-           scan_period: Optional[float] = None) -> MappingRun:
+           scan_period: Optional[float] = None, topics: Optional[Dict[str, Optional[str]]] = None) -> MappingRun:
     """Map a recorded log: lidarmap's own (sample streams) or any :mod:`lidarmap.io` format.
 
     ``adapt``: for scan-level logs, take the range limits from the log's sensor and use a
@@ -106,6 +106,9 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
     order at ``scan_period`` s each (default: the median stamp interval, else 0.1 s), with one
     warning that says so; ``info["clock"]`` tells which. ``config.robot.odometry = False``
     maps scan-only (the log's odometry unused: motion from matching alone).
+
+    A ROS 1 bag or ROS 2 bag directory (extra ``ros``) is mapped by
+    :func:`lidarmap.mapping.bag_replay.replay_bag`; ``topics`` picks its topics and frames.
     """
     import time
 
@@ -113,6 +116,12 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"{p}: no such log file")
+    from ..io.rosbag import is_rosbag
+
+    if format in (None, "rosbag") and is_rosbag(p):
+        from .bag_replay import replay_bag
+
+        return replay_bag(p, config=cfg, progress=progress, **(topics or {}))
     t0 = time.perf_counter()
     if format in (None, "lidarmap") and is_lidarmap_log(p):
         from ..io.lmlog import read_log as read_recording
