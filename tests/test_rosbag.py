@@ -63,6 +63,11 @@ def test_bag_reads_back_the_recordings_inputs(thesis_a, bag):
     d, rec, _ = thesis_a
     assert is_rosbag(d / bag) and not is_rosbag(d / "run.lmlog")
     b = read_rosbag(d / bag)
+    assert b.info["lossless"]  # lidarmap's float64 samples
+    for name in ("t", "angle", "range", "quality"):
+        np.testing.assert_array_equal(getattr(b.recording.lidar, name), getattr(rec.lidar, name))
+    b = read_rosbag(d / bag, lossless=False)  # the LaserScans alone: float32
+    assert not b.info["lossless"]
     got = b.recording
     assert b.info["topics"] == {"scan": "/scan", "odometry": "/odom", "imu": "/imu", "groundtruth": "/ground_truth"}
     np.testing.assert_allclose(got.lidar.t, rec.lidar.t, atol=1e-8)
@@ -72,6 +77,18 @@ def test_bag_reads_back_the_recordings_inputs(thesis_a, bag):
     np.testing.assert_allclose(got.gyro.rate, rec.gyro.rate, atol=1e-12)
     np.testing.assert_allclose(got.truth.x, rec.truth.x, atol=1e-12)
     assert got.meta["start"] == pytest.approx(list(rec.meta["start"]))
+
+
+def test_laserscans_alone_map_as_the_native_recording_to_a_micrometre(thesis_a):
+    """Without the float64 samples (any other tool's bag): float32 beams, the same map to 1 um here."""
+    from lidarmap.mapping.bag_replay import feed_bag
+
+    d, rec, m = thesis_a
+    b = read_rosbag(d / "ros2", lossless=False)
+    m2 = Mapper(None, start=b.recording.meta["start"])
+    feed_bag(m2, b)
+    m2.close_loops()
+    assert np.hypot(*(m2.corrected[:, 1:3] - m.corrected[:, 1:3]).T).max() < 1e-6
 
 
 def test_replay_of_the_bag_equals_the_native_replay(thesis_a, tmp_path, capsys):

@@ -9,6 +9,8 @@ topic                       type                         what
 ==========================  ===========================  ========================================
 /scan                       sensor_msgs/LaserScan        one per LiDAR revolution, beams in time
                                                          order (no return: +inf)
+/lidarmap/scan_samples      std_msgs/Float64MultiArray   each /scan's samples in float64: rows t s,
+                                                         angle rad, range m, quality (lossless)
 /odom                       nav_msgs/Odometry            wheel odometry at each encoder reading:
                                                          twist = the velocity since the previous
 /tf                         tf2_msgs/TFMessage           odom -> base_link, with each /odom
@@ -21,9 +23,11 @@ topic                       type                         what
 /map                        nav_msgs/OccupancyGrid       the map at the end (0-100, -1 unknown)
 ==========================  ===========================  ========================================
 
-:func:`lidarmap.io.rosbag.read_rosbag` reads such a bag back to the same inputs to the
-mapper (to float32 rounding of the scans), so ``lidarmap replay BAG`` maps it as the
-native recording.
+LaserScan holds float32 ranges and a uniform float32 angle and time increment: 0.1 um and
+0.1 urad off the recording's float64 samples. That is enough to change, a few minutes into a
+run, which way ICP's stopping rules fall, so lidarmap also writes the samples themselves
+(``/lidarmap/scan_samples``); :func:`lidarmap.io.rosbag.read_rosbag` takes them when they
+match the scans, and ``lidarmap replay BAG`` then maps the bag as the native recording.
 """
 from __future__ import annotations
 
@@ -101,7 +105,8 @@ def _odometry_rows(recording: Recording, robot) -> np.ndarray:
 
 
 def _scan_messages(m: _Msgs, recording: Recording, sensor: dict):
-    """(t, LaserScan) per revolution, as the mapper's RevolutionAssembler cuts them."""
+    """(t, LaserScan, Float64MultiArray of its samples) per revolution, as the mapper's
+    RevolutionAssembler cuts them."""
     from ..mapping.assembly import RevolutionAssembler
 
     asm = RevolutionAssembler()
@@ -114,11 +119,16 @@ def _scan_messages(m: _Msgs, recording: Recording, sensor: dict):
         inc = (a[-1] - a[0]) / (n - 1) if n > 1 else 0.0
         dt = (rev.t[-1] - rev.t[0]) / (n - 1) if n > 1 else 0.0
         r = np.where(rev.range > 0, rev.range, np.inf).astype(np.float32)
-        yield float(rev.t[0]), m.T["LaserScan"](
+        T = m.T
+        samples = T["Float64MultiArray"](layout=T["MultiArrayLayout"](dim=[
+            T["MultiArrayDimension"](label="field", size=4, stride=4 * n),
+            T["MultiArrayDimension"](label="beam", size=n, stride=n)], data_offset=0),
+            data=np.concatenate([rev.t, rev.angle, rev.range, rev.quality.astype(np.float64)]))
+        yield float(rev.t[0]), T["LaserScan"](
             header=m.header(float(rev.t[0]), "laser"), angle_min=float(a[0]), angle_max=float(a[0] + inc * (n - 1)),
             angle_increment=float(inc), time_increment=float(dt), scan_time=float(dt * n),
             range_min=float(sensor.get("min_range", 0.0)), range_max=float(sensor.get("max_range", 100.0)),
-            ranges=r, intensities=rev.quality.astype(np.float32))
+            ranges=r, intensities=rev.quality.astype(np.float32)), samples
 
 
 def export_bag(out, recording: Recording, *, mapper=None, config=None, storage: str = "sqlite3") -> Path:
@@ -165,8 +175,10 @@ def _write_inputs(w, m: _Msgs, rec: Recording, cfg) -> None:
     put = _writer(w, m, "/tf_static", "tf2_msgs/msg/TFMessage")
     put(t0, m.T["TFMessage"](transforms=[m.transform(t0, "base_link", "laser", mx, my, mth)]))
     put = _writer(w, m, "/scan", "sensor_msgs/msg/LaserScan")
-    for t, msg in _scan_messages(m, rec, sensor):
+    put_samples = _writer(w, m, "/lidarmap/scan_samples", "std_msgs/msg/Float64MultiArray")
+    for t, msg, samples in _scan_messages(m, rec, sensor):
         put(t, msg)
+        put_samples(t, samples)
     odo = _odometry_rows(rec, cfg.robot)
     if len(odo):
         put, put_tf = _writer(w, m, "/odom", "nav_msgs/msg/Odometry"), _writer(w, m, "/tf", "tf2_msgs/msg/TFMessage")

@@ -12,6 +12,9 @@ which reads ROS 1 ``.bag`` files and ROS 2 bag directories (sqlite3 and mcap) al
   (:meth:`lidarmap.mapping.motion.MotionInput.take_velocities`).
 * ``sensor_msgs/Imu``: the yaw rate (angular_velocity about the base's z axis) and the yaw
   (the orientation, or the integrated rate when the orientation is unknown).
+* ``/lidarmap/scan_samples`` (``lidarmap export-bag``'s float64 copy of each scan's samples)
+  is taken instead of the scan topic's float32 beams when it matches them beam for beam
+  (``lossless=False`` reads the LaserScans alone).
 * The laser's mounting on the base from ``/tf_static``: its rotation turns the beam angles
   (an upside-down laser mirrors them); an offset re-expresses each return about the base's
   origin (returns closer to the laser than twice the offset, on the robot itself, are dropped).
@@ -171,11 +174,32 @@ def _scans(reader, topic, base, tree, info) -> tuple:
         quality.append(np.where(ok, q, 0).astype(np.uint8))
     if not ts:
         raise LogFormatError(info["bag"], None, f"topic {topic} has no scans with ranges")
+    info["first_scan_ns"] = ts[0][0]
+    exact = _lossless(reader, topic, ts) if info["lossless"] else None
+    info["lossless"] = exact is not None
+    if exact is not None:
+        ts, angles, ranges, quality = exact
     a, r = np.concatenate(angles), np.concatenate(ranges)
     a, r = _apply_mount(a, r, mount)
     info["base_frame"], info["mount"] = base, [float(mount[0, 3]), float(mount[1, 3]),
                                                math.atan2(mount[1, 0], mount[0, 0])]
     return ts, a, r, np.concatenate(quality), base
+
+
+SAMPLES = "/lidarmap/scan_samples"
+
+
+def _lossless(reader, topic, ts):
+    """lidarmap's float64 samples of the scans, when the bag has one per scan of the same
+    length (then the scans are lidarmap's own, from ``/scan``), else None."""
+    if topic != "/scan" or not any(c.topic == SAMPLES for c in reader.connections):
+        return None
+    rows = [np.asarray(msg.data, dtype=np.float64) for msg in _messages(reader, SAMPLES)]
+    if len(rows) != len(ts) or any(d.size != 4 * off.size for d, (_, off) in zip(rows, ts)):
+        return None
+    parts = [d.reshape(4, -1) for d in rows]
+    absolute = [(0, p[0]) for p in parts]  # stamp 0 ns + the sample's own time, s
+    return absolute, [p[1] for p in parts], [p[2] for p in parts], [p[3].astype(np.uint8) for p in parts]
 
 
 def _apply_mount(a: np.ndarray, r: np.ndarray, T: np.ndarray) -> tuple:
@@ -258,7 +282,7 @@ def _imu(reader, topic, base, tree) -> tuple:
 
 def read_rosbag(path, *, scan_topic: Optional[str] = None, odom_topic: Optional[str] = None,
                 imu_topic: Optional[str] = None, groundtruth_topic: Optional[str] = None,
-                base_frame: Optional[str] = None, odom_frame: Optional[str] = None) -> BagRun:
+                base_frame: Optional[str] = None, odom_frame: Optional[str] = None, lossless: bool = True) -> BagRun:
     """Read a ROS 1 bag (file) or ROS 2 bag (directory, sqlite3 or mcap) for mapping.
 
     Parameters
@@ -268,6 +292,8 @@ def read_rosbag(path, *, scan_topic: Optional[str] = None, odom_topic: Optional[
         odom_topic of ``/tf`` takes the odometry from the transforms odom -> base.
     base_frame, odom_frame : the robot's frame (default: the root of the laser's static
         transforms, else ``base_link``) and the odometry's (default: any parent of it).
+    lossless : take ``/lidarmap/scan_samples`` (lidarmap's own bags) over the float32
+        LaserScans when they match; ``info["lossless"]`` tells whether they were.
 
     Raises MissingExtraError without the ``rosbags`` package, LogFormatError for a bag
     without scans, ArgumentError for a topic that is missing or ambiguous.
@@ -278,7 +304,7 @@ def read_rosbag(path, *, scan_topic: Optional[str] = None, odom_topic: Optional[
     p = Path(path)
     if p.is_file() and p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").is_file():
         p = p.parent
-    info: Dict[str, Any] = {"bag": str(path)}
+    info: Dict[str, Any] = {"bag": str(path), "lossless": bool(lossless)}
     try:
         reader = rb.highlevel.AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
@@ -310,7 +336,7 @@ def _read(reader, info, scan_topic, odom_topic, imu_topic, gt_topic, base, odom_
         odom = "/tf" if len(o_t) else None
     g = _imu(reader, imu, base, tree) if imu is not None else None
     truth = _odometry_topic(reader, gt) if gt is not None else None
-    firsts = [scan_ts[0][0]] + [a[0] for a in (o_t, g[0] if g else (), truth[0] if truth else ()) if len(a)]
+    firsts = [info.pop("first_scan_ns")] + [a[0] for a in (o_t, g[0] if g else (), truth[0] if truth else ()) if len(a)]
     origin = (min(firsts) // 1_000_000_000) * 1_000_000_000
     sec = lambda ns: (np.asarray(ns, dtype=np.int64) - origin) / 1e9  # noqa: E731
     t = np.concatenate([sec(s) + off for s, off in scan_ts])
