@@ -14,7 +14,7 @@ LINT_APT_PACKAGES := clang-format
 FUZZ_SECONDS ?= 12        # per fuzz target in `make test` (two targets)
 FUZZ_LONG_SECONDS ?= 600  # per fuzz target in `make fuzz`
 
-.PHONY: all demo figures test test-cpp test-python test-asan bench firmware fuzz fuzz-quick fuzz-build setup deps clean lint format
+.PHONY: all demo figures test test-cpp test-python test-asan bench firmware fuzz fuzz-quick fuzz-build setup deps clean lint format wheel wheel-test
 
 all: test
 
@@ -129,6 +129,21 @@ format: setup
 	$(VENV)/bin/ruff format $(PY_DIRS)
 	clang-format -i $(CXX_FILES)
 
+# ---------------------------------------------------------------- wheel
+# `make wheel`: a manylinux wheel in dist/ (pip wheel, then auditwheel repair, which needs
+# patchelf; both from PyPI), in the editable install's build directory, so that after
+# `make setup` only what changed is compiled. `make wheel-test`: that wheel installed in a fresh venv and its
+# `lidarmap demo` run with no compiler, CMake, Eigen or nanoflann on the PATH (tests/wheel_smoke.sh).
+WHEEL_DIR ?= dist
+wheel: deps $(VENV)/.tools
+	$(VPY) -m pip install -q "auditwheel>=6" "patchelf>=0.17"
+	rm -rf build/wheel-raw $(WHEEL_DIR)/lidarmap-*.whl
+	$(VPY) -m pip wheel -q --no-deps --no-build-isolation -w build/wheel-raw .
+	PATH="$(abspath $(VENV))/bin:$$PATH" $(VENV)/bin/auditwheel repair -w $(WHEEL_DIR) build/wheel-raw/lidarmap-*.whl
+
+wheel-test: wheel
+	bash tests/wheel_smoke.sh $(WHEEL_DIR)
+
 # ---------------------------------------------------------------- extras
 bench: setup
 	$(VPY) bench/bench_icp.py
@@ -137,4 +152,4 @@ bench: setup
 	$(VPY) bench/bench_link.py
 
 clean:
-	rm -rf build out
+	rm -rf build out dist

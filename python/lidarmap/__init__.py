@@ -42,7 +42,7 @@ from .core.grid import OccupancyGrid
 from .core.posegraph import PoseGraph, PoseGraphResult
 from .config import MapperConfig
 
-__version__ = "0.1.0"
+from ._version import __version__ as __version__  # written once, in _version.py
 
 # Earlier flat module names -> the modules' places now. ``import lidarmap.protocol`` gives
 # the very module object ``lidarmap.link.wire`` (see _MovedModuleFinder).
