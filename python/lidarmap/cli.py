@@ -43,6 +43,11 @@ def _add_mapping_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument("--config", help="a YAML configuration file (overrides --preset; see config.yaml in any output)")
     p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
     p.add_argument("--no-window", action="store_true", help="do not open the live matplotlib window")
+    p.add_argument("--viewer", choices=["matplotlib", "rerun"], default="matplotlib",
+                   help="matplotlib (the default) or rerun: scans, map, trajectories, loop edges and the EKF's "
+                        "covariance in the Rerun viewer (extra 'viewer')")
+    p.add_argument("--save-rrd", metavar="FILE", help="with --viewer rerun: write a .rrd file (`rerun FILE` opens it) "
+                                                      "instead of spawning the viewer")
 
 
 def _write_obstacles(run, out: Path) -> Optional[float]:
@@ -87,7 +92,22 @@ def _finish(run, out: Path, title: str, t0: float) -> None:
     print("wrote " + ", ".join(sorted(p.name for p in files.values()) + (["obstacles.csv"] if mae is not None else [])) + f" in {out}")
 
 
-def _show(run, enabled: bool) -> None:
+def _check_viewer(args) -> None:
+    """The install hint before minutes of mapping, when the Rerun viewer is asked for and missing."""
+    if args.viewer == "rerun" or args.save_rrd:
+        from .viz.rerun import _rerun
+
+        _rerun()
+
+
+def _show(run, enabled: bool, args=None) -> None:
+    if args is not None and (args.viewer == "rerun" or args.save_rrd):
+        from .viz.rerun import log_run
+
+        path = log_run(run, save=args.save_rrd, spawn=enabled)
+        if path is not None:
+            print(f"wrote {path} (open it with: rerun {path})")
+        return
     if not enabled:
         return
     from .plots import LiveView
@@ -103,11 +123,12 @@ def _show(run, enabled: bool) -> None:
 def cmd_demo(args) -> int:
     from .mapping.pipeline import run_scenario
 
+    _check_viewer(args)
     t0 = time.perf_counter()
     run = run_scenario(args.scenario, config=_config(args), seed=args.seed, progress=True)
     out = Path(args.out)
     _finish(run, out, f"{args.scenario} ({run.mapper.config.preset_name} preset)", t0)
-    _show(run, not args.no_window)
+    _show(run, not args.no_window, args)
     return 0
 
 
@@ -143,6 +164,7 @@ def cmd_replay(args) -> int:
 
     if not is_rosbag(args.log):  # a ROS 2 bag is a directory
         open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
+    _check_viewer(args)
     config = _config(args)
     limits = {k: v for k, v in (("max_total_bytes", args.max_log_bytes), ("max_line_bytes", args.max_line_bytes),
                                 ("max_chunk_bytes", args.max_chunk_bytes)) if v is not None}
@@ -171,7 +193,7 @@ def cmd_replay(args) -> int:
         lr = run.mapper.loop_result
         print(f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total")
     _finish(run, Path(args.out), Path(args.log).name, t0)
-    _show(run, not args.no_window)
+    _show(run, not args.no_window, args)
     return 0
 
 

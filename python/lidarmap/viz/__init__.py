@@ -1,0 +1,1 @@
+"""Viewers beyond the matplotlib window: :mod:`lidarmap.viz.rerun` (extra ``viewer``)."""

@@ -1,0 +1,114 @@
+"""A mapping run in the Rerun viewer (PyPI ``rerun-sdk``, the optional extra ``viewer``).
+
+``--viewer rerun`` on ``demo`` and ``replay`` logs, on a timeline ``time`` (the run's
+seconds): each scan's returns in the world frame at its corrected pose (``world/scan``), the
+predicted, corrected and loop-closed trajectories and the ground truth
+(``world/trajectory/*``), the loop edges (``world/loops``), the map's occupied cells
+(``world/map``) and the EKF's standard deviations over time (``ekf/sigma_x``, ``sigma_y`` in
+m, ``sigma_theta`` in deg). With ``--save-rrd F`` it goes to a file that ``rerun F`` opens;
+without, a viewer is spawned. The run is logged when it has been mapped.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ..errors import MissingExtraError
+
+__all__ = ["INSTALL_HINT", "log_run"]
+
+INSTALL_HINT = "the Rerun viewer needs the rerun-sdk package: pip install 'lidarmap[viewer]'"
+
+
+def _rerun():
+    try:
+        import rerun as rr
+    except ImportError:
+        raise MissingExtraError(INSTALL_HINT) from None
+    return rr
+
+
+def _scans(run):
+    """Each revolution's (ranges m, angles rad), in the order of the mapper's poses, or None."""
+    rec = run.info.get("recording")
+    if rec is not None and len(rec.lidar):
+        from ..mapping.assembly import RevolutionAssembler
+
+        asm = RevolutionAssembler()
+        revs = asm.take(rec.lidar)
+        last = asm.finish()
+        return [(r.range, r.angle) for r in revs + ([last] if last is not None else [])]
+    log = run.info.get("log")
+    if log is not None:
+        return [(log.ranges[k], log.angles[k]) for k in range(len(log))]
+    return None
+
+
+def _world_points(pose, ranges, angles, min_range: float, max_range: float) -> np.ndarray:
+    ok = (ranges > min_range) & (ranges <= max_range)
+    r, a = ranges[ok], angles[ok]
+    x, y, th = pose
+    return np.column_stack([x + r * np.cos(a + th), y + r * np.sin(a + th)])
+
+
+def log_run(run, *, save: Optional[str] = None, spawn: bool = True, app_id: str = "lidarmap") -> Optional[Path]:
+    """Log a :class:`~lidarmap.mapping.pipeline.MappingRun` to Rerun; see the module docstring.
+
+    ``save``: an ``.rrd`` file to write (else a viewer is spawned when ``spawn``). Returns the
+    file written, or None. Raises MissingExtraError without ``rerun-sdk``.
+    """
+    rr = _rerun()
+    m = run.mapper
+    rr.init(app_id, spawn=False)
+    if save is not None:
+        rr.save(str(save))
+    elif spawn:
+        rr.spawn()
+    corrected, cov = m.corrected, m.covariances
+    scans = _scans(run)
+    sc = m.config.scan
+    for k, (t, x, y, th) in enumerate(corrected):
+        rr.set_time("time", duration=float(t))
+        rr.log("world/robot", rr.Points2D([[x, y]], radii=0.05, colors=[[220, 30, 30]]))
+        if scans is not None and k < len(scans):
+            pts = _world_points((x, y, th), *scans[k], sc.min_range, sc.max_range)
+            rr.log("world/scan", rr.Points2D(pts, radii=0.01, colors=[[30, 120, 220]]))
+        if k < len(cov):
+            s = np.sqrt(np.clip(np.diag(cov[k]), 0.0, None))
+            rr.log("ekf/sigma_x", rr.Scalars(float(s[0])))
+            rr.log("ekf/sigma_y", rr.Scalars(float(s[1])))
+            rr.log("ekf/sigma_theta", rr.Scalars(math.degrees(float(s[2]))))
+    trajectories = {"predicted": (m.predicted, [0, 0, 0]), "corrected": (corrected, [0, 160, 0]),
+                    "optimized": (m.optimized, [255, 140, 0]), "groundtruth": (run.groundtruth, [120, 120, 120])}
+    for name, (traj, colour) in trajectories.items():
+        if traj is not None and len(traj) > 1:
+            rr.log(f"world/trajectory/{name}", rr.LineStrips2D([np.asarray(traj)[:, 1:3]], colors=[colour]), static=True)
+    _log_loops(rr, m)
+    _log_map(rr, m.grid)
+    if save is not None:
+        rr.disconnect()
+        return Path(save)
+    return None
+
+
+def _log_loops(rr, m) -> None:
+    res, kf = m.loop_result, list(getattr(m, "_keyframe_revolution", []))
+    if res is None or not res.closures or m.optimized is None:
+        return
+    opt = m.optimized[:, 1:3]
+    edges = [[opt[kf[c.old]], opt[kf[c.new]]] for c in res.closures if c.old < len(kf) and c.new < len(kf)]
+    if edges:
+        rr.log("world/loops", rr.LineStrips2D(edges, colors=[[200, 0, 200]]), static=True)
+
+
+def _log_map(rr, grid) -> None:
+    """The occupied cells (p > 0.65) as points at their centres, m."""
+    p = grid.probability()
+    i, j = np.nonzero(p > 0.65)
+    ox, oy = grid.origin
+    res = grid.resolution
+    pts = np.column_stack([ox + (j + 0.5) * res, oy + (i + 0.5) * res])
+    rr.log("world/map", rr.Points2D(pts, radii=res / 2, colors=[[20, 20, 20]]), static=True)

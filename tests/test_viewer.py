@@ -1,0 +1,64 @@
+"""The Rerun viewer: ``--viewer rerun --save-rrd F`` writes what the module promises, read back
+with rerun's own RRD reader; without rerun-sdk the default window stays and rerun gives the hint."""
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from lidarmap.cli import main
+
+HINT = "lidarmap demo: error: the Rerun viewer needs the rerun-sdk package: pip install 'lidarmap[viewer]'"
+
+
+def _block_rerun(monkeypatch):
+    for name in [k for k in sys.modules if k == "rerun" or k.startswith("rerun.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "rerun", None)
+
+
+def test_save_rrd_holds_scans_map_trajectories_and_covariance(tmp_path, capsys):
+    pytest.importorskip("rerun", reason="rerun-sdk is the extra 'viewer'")
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / "run.rrd"
+    assert main(["demo", "--scenario", "thesis-a", "--out", str(tmp_path / "o"), "--no-window",
+                 "--viewer", "rerun", "--save-rrd", str(rrd)]) == 0
+    assert f"wrote {rrd}" in capsys.readouterr().out
+    rows, timelines = Counter(), set()
+    for chunk in RrdReader(rrd).stream():
+        rows[chunk.entity_path] += chunk.num_rows
+        timelines |= set(chunk.timeline_names)
+    poses = len(np.loadtxt(tmp_path / "o" / "trajectory_corrected.tum"))
+    for entity in ("/world/scan", "/world/robot", "/ekf/sigma_x", "/ekf/sigma_y", "/ekf/sigma_theta"):
+        assert rows[entity] == poses, entity
+    for entity in ("/world/map", "/world/trajectory/predicted", "/world/trajectory/corrected",
+                   "/world/trajectory/groundtruth"):
+        assert rows[entity] == 1, entity
+    assert "time" in timelines
+
+
+def test_loop_edges_join_the_closures_keyframes():
+    from lidarmap.viz.rerun import _log_loops
+
+    logged = []
+    rr = SimpleNamespace(LineStrips2D=lambda strips, colors: strips,
+                         log=lambda path, value, static=False: logged.append((path, value, static)))
+    opt = np.column_stack([np.arange(12.0), np.arange(12.0), np.zeros(12), np.zeros(12)])
+    m = SimpleNamespace(loop_result=SimpleNamespace(closures=[SimpleNamespace(old=0, new=2)]),
+                        _keyframe_revolution=[1, 5, 10], optimized=opt)
+    _log_loops(rr, m)
+    ((path, strips, static),) = logged
+    assert path == "world/loops" and static
+    np.testing.assert_array_equal(strips, [[[1.0, 0.0], [10.0, 0.0]]])
+
+
+def test_without_rerun_the_default_window_stays_and_rerun_gives_the_hint(tmp_path, monkeypatch, capsys):
+    _block_rerun(monkeypatch)
+    assert main(["demo", "--scenario", "thesis-b", "--out", str(tmp_path / "o"), "--no-window",
+                 "--viewer", "rerun"]) == 2
+    assert capsys.readouterr().err.splitlines() == [HINT]
+    assert main(["demo", "--scenario", "thesis-b", "--out", str(tmp_path / "o"), "--no-window"]) == 0
