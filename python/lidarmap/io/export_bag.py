@@ -24,8 +24,9 @@ topic                       type                         what
 ==========================  ===========================  ========================================
 
 LaserScan holds float32 ranges and a uniform float32 angle and time increment: 0.1 um and
-0.1 urad off the recording's float64 samples. That is enough to change, a few minutes into a
-run, which way ICP's stopping rules fall, so lidarmap also writes the samples themselves
+0.1 urad off the recording's float64 samples. That is enough to tip one of the mapper's
+discrete choices some seconds into a long run (the office run's mappings part 10 s in and end
+13 cm apart), so lidarmap also writes the samples themselves
 (``/lidarmap/scan_samples``); :func:`lidarmap.io.rosbag.read_rosbag` takes them when they
 match the scans, and ``lidarmap replay BAG`` then maps the bag as the native recording.
 """
