@@ -23,7 +23,9 @@ for tool in cmake c++ g++ gcc cc make ninja; do
 done
 cd "$work"
 t0=$(date +%s.%N)
-pip install -q --disable-pip-version-check "$wheel"
+# --no-compile: byte-compiling SciPy and matplotlib takes minutes of CPU on a small machine;
+# the modules lidarmap imports compile on first use.
+pip install -q --disable-pip-version-check --no-compile "$wheel"
 t1=$(date +%s.%N)
 python -c "import lidarmap, sys; assert 'site-packages' in lidarmap.__file__, lidarmap.__file__; print('imported', lidarmap.__file__)"
 lidarmap --version
