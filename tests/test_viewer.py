@@ -62,3 +62,19 @@ def test_without_rerun_the_default_window_stays_and_rerun_gives_the_hint(tmp_pat
                  "--viewer", "rerun"]) == 2
     assert capsys.readouterr().err.splitlines() == [HINT]
     assert main(["demo", "--scenario", "thesis-b", "--out", str(tmp_path / "o"), "--no-window"]) == 0
+
+
+def test_run_saves_the_live_run_for_rerun(tmp_path):
+    """`lidarmap run --viewer rerun --save-rrd F` against the virtual robot: trajectories and covariance."""
+    pytest.importorskip("rerun", reason="rerun-sdk is the extra 'viewer'")
+    from rerun.chunk import RrdReader
+
+    from lidarmap.link import SimRobotServer
+    from lidarmap.sim import load_scenario
+
+    rrd = tmp_path / "live.rrd"
+    with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), protocol="framed") as server:
+        assert main(["run", "--connect", f"127.0.0.1:{server.port}", "--no-window", "--duration", "2.5",
+                     "--out", str(tmp_path / "out"), "--viewer", "rerun", "--save-rrd", str(rrd)]) == 0
+    entities = {chunk.entity_path for chunk in RrdReader(rrd).stream()}
+    assert {"/world/trajectory/corrected", "/ekf/sigma_x", "/world/map"} <= entities

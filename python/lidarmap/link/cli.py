@@ -66,6 +66,9 @@ def add_link_commands(subparsers) -> None:
     p.add_argument("--preset", default="default", help="mapper preset: default or thesis")
     p.add_argument("--config", type=Path, metavar="FILE", help="mapper configuration YAML (instead of --preset)")
     p.add_argument("--no-window", action="store_true", help="do not show the map while it grows")
+    p.add_argument("--viewer", choices=["matplotlib", "rerun"], default="matplotlib",
+                   help="rerun: the run in the Rerun viewer once it ends (extra 'viewer')")
+    p.add_argument("--save-rrd", metavar="FILE", help="with --viewer rerun: write a .rrd file instead")
     p.set_defaults(func=run_command)
 
     p = subparsers.add_parser("teleop", help="drive the robot with the arrow keys (Esc stops, q quits)",
@@ -137,6 +140,11 @@ def run_command(args) -> int:
         source.close()
     args.out.mkdir(parents=True, exist_ok=True)
     mapper.save(args.out)
+    if args.viewer == "rerun" or args.save_rrd:
+        from ..mapping.pipeline import MappingRun
+        from ..viz.rerun import log_run
+
+        log_run(MappingRun(mapper), save=args.save_rrd, spawn=not args.no_window)
     stats = source.stats()
     print(f"lidarmap run: {summary['revolutions']} revolutions, {summary['lidar_samples']} samples in "
           f"{summary['seconds']:.1f} s; dropped {stats.get('dropped_bytes', 0)} bytes, "
