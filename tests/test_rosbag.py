@@ -146,7 +146,7 @@ def test_export_holds_the_results(thesis_a):
 
 # ------------------------------------------------------------------ hand-made bags
 
-def _handmade(path, *, odom_twist=True, laser_roll=0.0, two_scans=False, use_odom=True):
+def _handmade(path, *, odom_twist=True, laser_roll=0.0, two_scans=False, use_odom=True, laser_x=0.0):
     """Three scans of 4 beams, clockwise (negative increment), a NaN, an inf and one beyond
     range_max; the laser upside down when laser_roll = pi; odometry driving at 0.5 m/s."""
     m = _Msgs(TS)
@@ -156,7 +156,7 @@ def _handmade(path, *, odom_twist=True, laser_roll=0.0, two_scans=False, use_odo
             conn = w.add_connection(name, kind, typestore=TS)
             return lambda t, msg: w.write(conn, int(t * 1e9), TS.serialize_cdr(msg, kind))
 
-        tr = m.transform(0.0, "base_link", "laser", 0.0, 0.0, 0.0)
+        tr = m.transform(0.0, "base_link", "laser", laser_x, 0.0, 0.0)
         tr.transform.rotation = T["Quaternion"](x=math.sin(laser_roll / 2), y=0.0, z=0.0, w=math.cos(laser_roll / 2))
         topic("/tf_static", "tf2_msgs/msg/TFMessage")(0.0, T["TFMessage"](transforms=[tr]))
         scans = [topic("/scan", "sensor_msgs/msg/LaserScan")] + ([topic("/scan2", "sensor_msgs/msg/LaserScan")]
@@ -191,6 +191,16 @@ def test_laserscan_conventions(tmp_path):
 def test_upside_down_laser_mirrors_the_angles(tmp_path):
     b = read_rosbag(_handmade(tmp_path / "bag", laser_roll=math.pi))
     np.testing.assert_allclose(b.recording.lidar.angle[:4], np.mod([-1.0, -0.5, 0.0, 0.5], 2 * math.pi), atol=1e-12)
+
+
+def test_laser_ahead_of_the_base_is_re_expressed_about_the_base(tmp_path):
+    """A laser 0.2 m ahead: the 1 m return at 1 rad is at (0.2 + cos 1, sin 1) from the base."""
+    b = read_rosbag(_handmade(tmp_path / "bag", laser_x=0.2))
+    assert b.info["mount"] == pytest.approx([0.2, 0.0, 0.0])
+    lid = b.recording.lidar
+    x, y = 0.2 + math.cos(1.0), math.sin(1.0)
+    assert lid.range[0] == pytest.approx(math.hypot(x, y)) and lid.angle[0] == pytest.approx(math.atan2(y, x))
+    np.testing.assert_array_equal(lid.range[1:4], 0.0)
 
 
 @pytest.mark.parametrize("use_odom", [True, False])
