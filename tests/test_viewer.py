@@ -41,15 +41,19 @@ def test_save_rrd_holds_scans_map_trajectories_and_covariance(tmp_path, capsys):
     assert "time" in timelines
 
 
-def test_loop_edges_join_the_closures_keyframes():
+@pytest.mark.parametrize("keyframes", ["keyframes.revolutions", "_keyframe_revolution"])
+def test_loop_edges_join_the_closures_keyframes(keyframes):
     from lidarmap.viz.rerun import _log_loops
 
     logged = []
     rr = SimpleNamespace(LineStrips2D=lambda strips, colors: strips,
                          log=lambda path, value, static=False: logged.append((path, value, static)))
     opt = np.column_stack([np.arange(12.0), np.arange(12.0), np.zeros(12), np.zeros(12)])
-    m = SimpleNamespace(loop_result=SimpleNamespace(closures=[SimpleNamespace(old=0, new=2)]),
-                        _keyframe_revolution=[1, 5, 10], optimized=opt)
+    m = SimpleNamespace(loop_result=SimpleNamespace(closures=[SimpleNamespace(old=0, new=2)]), optimized=opt)
+    if keyframes == "_keyframe_revolution":
+        m._keyframe_revolution = [1, 5, 10]
+    else:
+        m.keyframes = SimpleNamespace(revolutions=[1, 5, 10])
     _log_loops(rr, m)
     ((path, strips, static),) = logged
     assert path == "world/loops" and static

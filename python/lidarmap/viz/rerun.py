@@ -95,7 +95,9 @@ def log_run(run, *, save: Optional[str] = None, spawn: bool = True, app_id: str 
 
 
 def _log_loops(rr, m) -> None:
-    res, kf = m.loop_result, list(getattr(m, "_keyframe_revolution", []))
+    kf = getattr(getattr(m, "keyframes", None), "revolutions", None)  # keyframe -> its revolution
+    kf = list(getattr(m, "_keyframe_revolution", []) if kf is None else kf)
+    res = m.loop_result
     if res is None or not res.closures or m.optimized is None:
         return
     opt = m.optimized[:, 1:3]
