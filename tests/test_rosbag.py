@@ -247,6 +247,12 @@ def test_without_the_extra_a_bag_gives_the_install_hint(thesis_a, monkeypatch, c
                    "pip install 'lidarmap[ros]'"]
 
 
+def test_max_scans_is_refused_for_a_bag(thesis_a, tmp_path, capsys):
+    d, _, _ = thesis_a
+    assert main(["replay", str(d / "ros2"), "--max-scans", "3", "--no-window", "--out", str(tmp_path / "o")]) == 2
+    assert "--max-scans" in capsys.readouterr().err
+
+
 def test_export_refuses_an_existing_directory(thesis_a):
     d, rec, _ = thesis_a
     with pytest.raises(ArgumentError, match="exists"):

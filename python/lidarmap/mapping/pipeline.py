@@ -121,6 +121,10 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
     if format in (None, "rosbag") and is_rosbag(p):
         from .bag_replay import replay_bag
 
+        if max_scans is not None:
+            from ..errors import ArgumentError
+
+            raise ArgumentError("max_scans (--max-scans) is for scan-level logs; a ROS bag is mapped whole")
         return replay_bag(p, config=cfg, progress=progress, **(topics or {}))
     t0 = time.perf_counter()
     if format in (None, "lidarmap") and is_lidarmap_log(p):
