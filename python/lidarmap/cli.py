@@ -1,11 +1,14 @@
 """The ``lidarmap`` command line.
 
     lidarmap demo [--scenario thesis-b] [--seed 0] [--preset default] [--config FILE] [--out DIR] [--no-window]
-    lidarmap replay LOG [--format F] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
+    lidarmap replay LOG|BAG [--format F] [--scan-topic T] [--odom-topic T] [--imu-topic T] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
                     [--salvage] [--max-log-bytes SIZE] [--max-line-bytes SIZE] [--max-chunk-bytes SIZE]
-    lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE]
+    lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE] [--no-align] [--delta D] [--delta-unit f|m]
+                  [--all-pairs] [--t-max-diff S]
+    lidarmap export-bag OUT [--scenario NAME | --log FILE.lmlog] [--storage sqlite3|mcap] [--inputs-only]
 
-Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, the robot
+Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, ``export-bag``
+(:mod:`lidarmap.io.bag_cli`), the robot
 link's ``run``, ``teleop`` and ``sim-robot`` (their options from :mod:`lidarmap.link.cli`),
 and the thesis's ``figures`` and ``tune`` (options from :mod:`lidarmap.thesis.figures` and
 :mod:`lidarmap.thesis.tuning`). A command whose module is not shipped is left out.
@@ -40,6 +43,11 @@ def _add_mapping_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument("--config", help="a YAML configuration file (overrides --preset; see config.yaml in any output)")
     p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
     p.add_argument("--no-window", action="store_true", help="do not open the live matplotlib window")
+    p.add_argument("--viewer", choices=["matplotlib", "rerun"], default="matplotlib",
+                   help="matplotlib (the default) or rerun: scans, map, trajectories, loop edges and the EKF's "
+                        "covariance in the Rerun viewer (extra 'viewer')")
+    p.add_argument("--save-rrd", metavar="FILE", help="with --viewer rerun: write a .rrd file (`rerun FILE` opens it) "
+                                                      "instead of spawning the viewer")
 
 
 def _write_obstacles(run, out: Path) -> Optional[float]:
@@ -84,7 +92,22 @@ def _finish(run, out: Path, title: str, t0: float) -> None:
     print("wrote " + ", ".join(sorted(p.name for p in files.values()) + (["obstacles.csv"] if mae is not None else [])) + f" in {out}")
 
 
-def _show(run, enabled: bool) -> None:
+def _check_viewer(args) -> None:
+    """The install hint before minutes of mapping, when the Rerun viewer is asked for and missing."""
+    if args.viewer == "rerun" or args.save_rrd:
+        from .viz.rerun import _rerun
+
+        _rerun()
+
+
+def _show(run, enabled: bool, args=None) -> None:
+    if args is not None and (args.viewer == "rerun" or args.save_rrd):
+        from .viz.rerun import log_run
+
+        path = log_run(run, save=args.save_rrd, spawn=enabled)
+        if path is not None:
+            print(f"wrote {path} (open it with: rerun {path})")
+        return
     if not enabled:
         return
     from .plots import LiveView
@@ -100,11 +123,12 @@ def _show(run, enabled: bool) -> None:
 def cmd_demo(args) -> int:
     from .mapping.pipeline import run_scenario
 
+    _check_viewer(args)
     t0 = time.perf_counter()
     run = run_scenario(args.scenario, config=_config(args), seed=args.seed, progress=True)
     out = Path(args.out)
     _finish(run, out, f"{args.scenario} ({run.mapper.config.preset_name} preset)", t0)
-    _show(run, not args.no_window)
+    _show(run, not args.no_window, args)
     return 0
 
 
@@ -135,7 +159,12 @@ def cmd_replay(args) -> int:
     from .io.lmlog import salvaging
     from .mapping.pipeline import replay
 
-    open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
+    from .io.bag_cli import topics_of
+    from .io.rosbag import is_rosbag
+
+    if not is_rosbag(args.log):  # a ROS 2 bag is a directory
+        open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
+    _check_viewer(args)
     config = _config(args)
     limits = {k: v for k, v in (("max_total_bytes", args.max_log_bytes), ("max_line_bytes", args.max_line_bytes),
                                 ("max_chunk_bytes", args.max_chunk_bytes)) if v is not None}
@@ -145,7 +174,7 @@ def cmd_replay(args) -> int:
     with warnings.catch_warnings(record=True) as caught, read_limits(**limits), salvaging(args.salvage):
         warnings.simplefilter("always", RuntimeWarning)
         run = replay(args.log, config=config, format=args.format, max_scans=args.max_scans, progress=True,
-                     scan_period=args.scan_period)
+                     scan_period=args.scan_period, topics=topics_of(args))
     for w in caught:  # what was skipped or repaired in the log, one line each
         if issubclass(w.category, RuntimeWarning):
             print(f"lidarmap replay: warning: {w.message}", file=sys.stderr)
@@ -164,7 +193,7 @@ def cmd_replay(args) -> int:
         lr = run.mapper.loop_result
         print(f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total")
     _finish(run, Path(args.out), Path(args.log).name, t0)
-    _show(run, not args.no_window)
+    _show(run, not args.no_window, args)
     return 0
 
 
@@ -174,7 +203,8 @@ def cmd_eval(args) -> int:
     if not args.relations and not args.groundtruth:
         print("eval: give --relations and/or --groundtruth", file=sys.stderr)
         return 2
-    res = evaluate(args.trajectory, relations=args.relations, groundtruth=args.groundtruth)
+    res = evaluate(args.trajectory, relations=args.relations, groundtruth=args.groundtruth, max_dt=args.t_max_diff,
+                   align=not args.no_align, rpe_delta=args.delta, rpe_unit=args.delta_unit, all_pairs=args.all_pairs)
     print(json.dumps(res, indent=2, default=float))
     return 0
 
@@ -193,9 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mapping_options(p, "out/demo")
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("replay", help="map a recorded log (lidarmap, CARMEN, BreezySLAM, X4 dataset)")
-    p.add_argument("log", help="the log file (gzip or not)")
-    p.add_argument("--format", help="carmen, breezyslam, x4 or lidarmap (default: detected)")
+    p = sub.add_parser("replay", help="map a recorded log (lidarmap, CARMEN, BreezySLAM, X4 dataset, ROS 1/2 bag)")
+    p.add_argument("log", help="the log file (gzip or not), a ROS 1 .bag or a ROS 2 bag directory")
+    p.add_argument("--format", help="carmen, breezyslam, x4, lidarmap or rosbag (default: detected)")
     p.add_argument("--max-scans", type=_positive_int, help="stop after this many scans (>= 1)")
     p.add_argument("--salvage", action="store_true",
                    help="read past damaged chunks of a lidarmap log: recover every later intact chunk and report "
@@ -210,13 +240,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scan-period", type=float, metavar="S",
                    help="seconds between scans, used when the log's stamps are unusable (default: from the log, else 0.1)")
     _add_mapping_options(p, "out/replay")
+    from .io.bag_cli import add_export_bag_command, add_topic_options
+
+    add_topic_options(p)
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("eval", help="evaluate a TUM trajectory (ATE/RPE, Kummerle relations)")
     p.add_argument("trajectory", help="TUM file, e.g. trajectory_corrected.tum")
     p.add_argument("--relations", help="a .relations file (Kummerle et al. 2009)")
-    p.add_argument("--groundtruth", help="a TUM file or a log with reference poses")
+    p.add_argument("--groundtruth", help="a TUM file or a log with reference poses: ATE and RPE as evo_ape / evo_rpe give them")
+    p.add_argument("--no-align", action="store_true", help="ATE without evo's --align (SE(3) Umeyama, no scale)")
+    p.add_argument("--delta", type=float, default=1, help="RPE pair spacing, as evo_rpe's --delta (default: %(default)s)")
+    p.add_argument("--delta-unit", choices=["f", "m"], default="f", help="RPE spacing in frames or metres (default: %(default)s)")
+    p.add_argument("--all-pairs", action="store_true", help="RPE over all pairs, as evo_rpe's --all_pairs")
+    p.add_argument("--t-max-diff", type=float, metavar="S",
+                   help="largest stamp difference of associated poses, s (default: 0.01 as evo's --t_max_diff; 0.001 for relations)")
     p.set_defaults(func=cmd_eval)
+
+    add_export_bag_command(sub)
 
     link = _shipped("lidarmap.link.cli")
     if link is not None:
