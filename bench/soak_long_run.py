@@ -67,9 +67,10 @@ def client(args) -> int:
         chunk = link.poll(0.5)
         mapper.feed(chunk)
         fed += len(chunk.lidar)
-        received = link.stats()["lidar_samples"]
+        st = link.stats()
+        received, discarded = st["lidar_samples"], st["discarded_text_lines"]
     mapper.finish()
-    _report(time.monotonic() - w0, t, mapper, fed, None, final={"received": received})
+    _report(time.monotonic() - w0, t, mapper, fed, None, final={"received": received, "discarded": discarded})
     return 0
 
 
@@ -130,8 +131,10 @@ def main() -> int:
     settled = [r for r in rows[:-1] if r["robot_t"] >= args.settle] or rows[-1:]
     base = settled[0]
     growth = 100.0 * (last["client_mb"] - base["client_mb"]) / base["client_mb"]
-    print(f"LiDAR samples: produced {sent}, received {last['received']}, recorded {recorded}, "
-          f"mapped {last['mapped']} (lost between received and recorded: {last['received'] - recorded})")
+    kept = last["received"] - last["discarded"]
+    print(f"LiDAR samples: produced {sent} (until the server stopped), received {last['received']} "
+          f"({last['discarded']} of them text lines sent before the switch to frames, discarded by design), "
+          f"recorded {recorded}, mapped {last['mapped']}; lost between received and recorded: {kept - recorded}")
     print(f"client memory {base['client_mb']:.1f} MB at robot t = {base['robot_t']:.0f} s -> "
           f"{last['client_mb']:.1f} MB at {last['robot_t']:.0f} s ({growth:+.1f} %); keyframe store "
           f"{base['store_mb']:.2f} -> {last['store_mb']:.2f} MB; server {rows[0]['server_mb']:.1f} -> "

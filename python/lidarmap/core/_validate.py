@@ -166,12 +166,13 @@ def as_covariance(value: Any, name: str, n: int = 3, *, semidefinite: bool = Fal
 
 
 def positive(value: Any, name: str, unit: str = "") -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ArgumentTypeError(f"{name} must be a number{' in ' + unit if unit else ''}, got {type(value).__name__}")
+    """``value`` as a float that is > 0 and finite (the checks of :func:`real`)."""
     try:
-        v = float(value)
-    except OverflowError:
-        raise ArgumentError(f"{name} is too large to be a float: {value!r}") from None
-    if not (v > 0.0) or not np.isfinite(v):
+        v = real(value, name, unit)
+    except ArgumentError as exc:
+        if "too large" in str(exc):
+            raise
+        v = float("nan")
+    if not v > 0.0:
         raise ArgumentError(f"{name} must be positive and finite{' (' + unit + ')' if unit else ''}, got {value}")
     return v
