@@ -107,7 +107,8 @@ def test_each_sample_is_taken_from_the_pose_at_its_own_time():
     # from where the robot was at that sample, so a revolution is distorted by the motion.
     params = SimParams().updated({
         "lidar": {"dropout": 0.0, "sigma_near": 0.0, "sigma_relative": 0.0, "resolution": 0.0},
-        "robot": {"wheel_speed_noise": 0.0, "slip": 0.0, "slip_noise": 0.0, "motor_time_constant": 0.0},
+        "robot": {"wheel_speed_noise": 0.0, "slip": 0.0, "slip_noise": 0.0, "motor_time_constant": 0.0,
+                  "model": "ideal"},
     })
     world = World.from_dict({"obstacles": [{"shape": "polyline", "points": [[3, -20], [3, 20]]}]})
     sim = Simulator(world, params=params, seed=0)
@@ -301,7 +302,7 @@ def test_thesis_command_speeds():
 
 def exact_robot(**robot) -> SimParams:
     return SimParams().updated({"robot": {"wheel_speed_noise": 0.0, "slip": 0.0, "slip_noise": 0.0,
-                                          "motor_time_constant": 0.0, **robot}})
+                                          "motor_time_constant": 0.0, "model": "ideal", **robot}})
 
 
 def test_kinematics_follow_equation_6():

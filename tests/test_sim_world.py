@@ -103,10 +103,17 @@ def test_thesis_a_drives_past_board_c_and_thesis_b_turns_once_in_place():
     assert run.truth.x[-1] > c_end
     assert a.world.floor.contains(np.column_stack([run.truth.x, run.truth.y])).all()
     b = load_scenario("thesis-b")
-    run = b.run(seed=0)
+    ideal = b.params.updated({"robot": {"model": "ideal"}})
+    run = b.run(seed=0, params=ideal)
     turn = np.unwrap(run.truth.theta)[-1] - run.truth.theta[0]
     assert turn == pytest.approx(2 * np.pi, rel=0.05)  # one turn, less the wheels' slip and noise
     assert np.hypot(run.truth.x, run.truth.y).max() < 0.02  # about its own origin
+    # The realistic robot's effective track is 5-10 % wider on a turn in place and it slips
+    # more while turning: it falls short of the nominal turn by about that much.
+    run = b.run(seed=0)
+    turn = np.unwrap(run.truth.theta)[-1] - run.truth.theta[0]
+    assert 0.8 * 2 * np.pi < turn < 0.97 * 2 * np.pi
+    assert np.hypot(run.truth.x, run.truth.y).max() < 0.02
 
 
 # --------------------------------------------------------------------- ray casting

@@ -7,6 +7,14 @@ follows its target with a first-order motor lag; its speed carries a relative no
 its contact with the floor slips by a fraction. Integrated on a fixed time grid with the
 discrete unicycle of eq. 6 at the mid-step heading, all in NumPy.
 
+The ``realistic`` model (the default) gives each robot, drawn from its seed, the systematic
+errors of a cheap differential drive (docs/odometry_errors.md; Borenstein & Feng 1996):
+wheel radii that differ from the nominal one (``wheel_radius_error``), an effective track
+wider than the drawn one on turns in place (``track_turn_error``: the tyres' contact
+patches and the caster scrub), and slip that grows with each wheel's acceleration and with
+the turn rate. The ``ideal`` model is the earlier near-perfect robot: nominal radii and
+track, a constant slip the same on both wheels.
+
 With the defaults (r = 35 mm, L = 135 mm, 120 RPM): forward speed
 v = 120 x 2 pi / 60 x 0.035 = 0.4398 m/s (eqs. 11-12), and turning in place, wheels at
 -v and +v, omega = 2 v / L = 6.516 rad/s = 373.3 deg/s (eq. 5). The thesis's
@@ -14,6 +22,7 @@ v = 120 x 2 pi / 60 x 0.035 = 0.4398 m/s (eqs. 11-12), and turning in place, whe
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Tuple
@@ -23,7 +32,10 @@ import numpy as np
 from ..mapping.odometry import body_velocity, wheel_angular_speed, wheel_linear_speed, wheel_speeds_for
 from ._params import check
 
-__all__ = ["DISCRETE_COMMANDS", "DiffDrive", "MotionChunk", "RobotParams"]
+__all__ = ["DISCRETE_COMMANDS", "DiffDrive", "MotionChunk", "ROBOT_MODELS", "RobotErrors", "RobotParams"]
+
+#: The robot models: with per-robot systematic errors, or the earlier near-perfect robot.
+ROBOT_MODELS = ("realistic", "ideal")
 
 #: The thesis's commands: code -> (left, right) wheel direction.
 DISCRETE_COMMANDS = {0: (0, 0), 1: (1, 1), 2: (-1, -1), 3: (-1, 1), 4: (1, -1)}
@@ -46,6 +58,15 @@ class RobotParams:
         the wheel, the robot moves with the floor).
     slip_noise : standard deviation of the slip fraction (same correlation time).
     body_radius : radius of the robot's footprint, m (for clearance checks).
+    model : "realistic" (per-robot systematic errors below, single-channel encoders) or
+        "ideal" (none of them: the earlier robot, for comparison).
+    wheel_radius_error : each wheel's radius is r (1 + e), e uniform in +-this (realistic
+        model); 0.005 lets the two wheels differ by up to 1 %.
+    track_turn_error : on a turn in place the effective track is L (1 + b), b uniform in
+        [this / 2, this] (realistic model; 0.1: 5-10 %), blended to L on straight motion by
+        |w_r - w_l| / (|w_r| + |w_l|).
+    slip_per_acceleration : extra slip fraction per m/s^2 of a wheel's surface acceleration.
+    slip_per_turn_rate : extra slip fraction per rad/s of the body's commanded turn rate.
     """
 
     wheel_radius: float = 0.035
@@ -57,8 +78,19 @@ class RobotParams:
     slip: float = 0.01
     slip_noise: float = 0.005
     body_radius: float = 0.1
+    model: str = "realistic"
+    wheel_radius_error: float = 0.005
+    track_turn_error: float = 0.1
+    slip_per_acceleration: float = 0.005
+    slip_per_turn_rate: float = 0.004
 
     def __post_init__(self) -> None:
+        if self.model not in ROBOT_MODELS:
+            raise ValueError(f"RobotParams.model must be one of {list(ROBOT_MODELS)}, got {self.model!r}")
+        check(self, "wheel_radius_error", "", low=0.0, high=0.1)
+        check(self, "track_turn_error", "", low=0.0, high=0.5)
+        check(self, "slip_per_acceleration", "s^2/m", low=0.0)
+        check(self, "slip_per_turn_rate", "s/rad", low=0.0)
         check(self, "wheel_radius", "m", positive=True)
         check(self, "track", "m", positive=True)
         check(self, "command_rpm", "RPM", low=0.0)
@@ -94,6 +126,29 @@ class RobotParams:
     def velocity_wheel_speeds(self, v: float, omega: float) -> np.ndarray:
         """Target wheel angular speeds (left, right) for a body speed, rad/s."""
         return np.array(wheel_speeds_for(v, omega, self.wheel_radius, self.track), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class RobotErrors:
+    """One robot's systematic errors, drawn once from its seed.
+
+    Attributes
+    ----------
+    wheel_radii : the true radii of the left and right wheel, m.
+    turn_track : the effective track on a turn in place, m.
+    """
+
+    wheel_radii: Tuple[float, float]
+    turn_track: float
+
+    @classmethod
+    def draw(cls, params: RobotParams, rng: np.random.Generator) -> "RobotErrors":
+        """The errors of one robot built to ``params`` (none for the ideal model)."""
+        if params.model == "ideal":
+            return cls((params.wheel_radius, params.wheel_radius), params.track)
+        e = rng.uniform(-1.0, 1.0, 2) * params.wheel_radius_error
+        b = rng.uniform(0.5, 1.0) * params.track_turn_error
+        return cls((params.wheel_radius * (1.0 + e[0]), params.wheel_radius * (1.0 + e[1])), params.track * (1.0 + b))
 
 
 class _KnotNoise:
@@ -136,6 +191,8 @@ class MotionChunk:
     y: np.ndarray
     theta: np.ndarray  # continuous (not wrapped)
     wheels: np.ndarray  # (n + 1, 2): rotation of the left and right wheel since the start, rad
+    travel: np.ndarray  # (n + 1, 2): unsigned rotation of each wheel since the start, rad
+    direction: np.ndarray  # (2,): the commanded direction of each wheel (+-1; the last one when stopped)
     v: np.ndarray
     omega: np.ndarray
     dt: float
@@ -155,11 +212,16 @@ class MotionChunk:
 class DiffDrive:
     """The robot's motion on a fixed grid of ``rate`` steps per second.
 
-    ``wheel_noise`` draws the speed noise and slip of both wheels.
+    ``wheel_noise`` draws the speed noise and slip of both wheels; ``errors`` are the
+    robot's systematic errors (:meth:`RobotErrors.draw`; none if None).
     """
 
-    def __init__(self, params: RobotParams, pose: np.ndarray, rate: float, wheel_noise: np.random.Generator):
+    def __init__(self, params: RobotParams, pose: np.ndarray, rate: float, wheel_noise: np.random.Generator,
+                 errors: "RobotErrors | None" = None):
         self.params = params
+        self.errors = errors if errors is not None else RobotErrors.draw(dataclasses.replace(params, model="ideal"), wheel_noise)
+        self.travel = np.zeros(2)
+        self.direction = np.ones(2)  # the UNO starts counting forwards
         self.rate = float(rate)
         self.k = 0  # grid step: time k / rate
         self.x, self.y, self.theta = (float(v) for v in pose)
@@ -186,6 +248,29 @@ class DiffDrive:
         self._from = self._lagged(np.array([self.time]))[0].copy()
         self._k_from = self.k
         self._target = np.asarray(wheel_speeds, dtype=np.float64).copy()
+        moving = self._target != 0
+        self.direction = np.where(moving, np.sign(self._target), self.direction)
+
+    def _slip(self, lagged: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """(n, 2) slip fractions: the mean and its noise, and, in the realistic model, more
+        with each wheel's surface acceleration and with the body's turn rate."""
+        p = self.params
+        slip = p.slip + p.slip_noise * noise
+        if p.model == "realistic":
+            r = np.asarray(self.errors.wheel_radii)
+            tau = max(p.motor_time_constant, 1e-3)
+            accel = np.abs(self._target - lagged) / tau * r  # first-order lag: d(w)/dt = (target - w) / tau
+            turn = np.abs(lagged[:, 1] - lagged[:, 0]) * p.wheel_radius / p.track
+            slip = slip + p.slip_per_acceleration * accel + p.slip_per_turn_rate * turn[:, None]
+        return np.clip(slip, -0.5, 0.9)
+
+    def _track(self, ground: np.ndarray) -> np.ndarray:
+        """(n,) effective track: the turn-in-place track blended to L by how much the
+        wheels turn against each other."""
+        p = self.params
+        den = np.abs(ground[:, 0]) + np.abs(ground[:, 1])
+        blend = np.divide(np.abs(ground[:, 1] - ground[:, 0]), den, out=np.zeros(len(den)), where=den > 0)
+        return p.track + (self.errors.turn_track - p.track) * blend
 
     def advance(self, k_end: int) -> MotionChunk:
         """Integrate up to grid step k_end (> k) and return the motion."""
@@ -195,19 +280,23 @@ class DiffDrive:
         t = steps / self.rate
         mid = (steps[:-1] + 0.5) / self.rate
         noise = self._noise.at(mid)
-        wheel_rate = self._lagged(mid) * (1.0 + p.wheel_speed_noise * noise[:, :2])
-        ground = wheel_rate * p.wheel_radius * (1.0 - (p.slip + p.slip_noise * noise[:, 2:]))
-        v, omega = body_velocity(ground[:, 0], ground[:, 1], p.track)  # eqs. 4-5
+        lagged = self._lagged(mid)
+        wheel_rate = lagged * (1.0 + p.wheel_speed_noise * noise[:, :2])
+        ground = wheel_rate * np.asarray(self.errors.wheel_radii) * (1.0 - self._slip(lagged, noise[:, 2:]))
+        v = 0.5 * (ground[:, 0] + ground[:, 1])  # eqs. 4-5 with the effective track
+        omega = (ground[:, 1] - ground[:, 0]) / self._track(ground)
         # Eq. 6 with the heading at mid-step; running sums that start from the carried state.
         theta = np.cumsum(np.concatenate(([self.theta], omega * dt)))
         heading = theta[:-1] + 0.5 * omega * dt
         x = np.cumsum(np.concatenate(([self.x], v * dt * np.cos(heading))))
         y = np.cumsum(np.concatenate(([self.y], v * dt * np.sin(heading))))
         wheels = np.cumsum(np.vstack([self.wheels, wheel_rate * dt]), axis=0)
+        travel = np.cumsum(np.vstack([self.travel, np.abs(wheel_rate) * dt]), axis=0)
         self.k = int(k_end)
         self.x, self.y, self.theta = float(x[-1]), float(y[-1]), float(theta[-1])
         self.wheels = wheels[-1].copy()
-        return MotionChunk(t, x, y, theta, wheels, v, omega, dt, int(steps[0]))
+        self.travel = travel[-1].copy()
+        return MotionChunk(t, x, y, theta, wheels, travel, self.direction.copy(), v, omega, dt, int(steps[0]))
 
     @property
     def pose(self) -> np.ndarray:

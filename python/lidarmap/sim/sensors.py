@@ -8,7 +8,10 @@
   white noise 0.005 deg/s/sqrt(Hz), turn-on bias, bias random walk; the ESP32's start-up
   calibration (mean of 5000 samples at rest, 1 ms apart) and its yaw integration wrapped
   to [0, 360) degrees.
-- :class:`Lm393Encoders` -- LM393 slot encoders: whole pulses of a slotted disc.
+- :class:`Lm393Encoders` -- LM393 slot encoders: whole pulses of a slotted disc. A single
+  channel sees no direction: the UNO signs each pulse by the direction it commands the wheel
+  (the last one while stopped), so a wheel that still turns the old way after a reversal, or
+  is pushed, counts the wrong way.
 
 Each model takes its parameters as a small dataclass whose defaults are the datasheet
 values, and works on whole arrays of samples (no per-sample Python loop).
@@ -297,8 +300,20 @@ class Lm393Encoders:
     def __init__(self, params: EncoderParams, rng: np.random.Generator):
         self.params = params
         self._phase = rng.random(2)
+        self._signed = np.zeros(2, dtype=np.int64)  # single channel: the counts so far
 
     def ticks(self, wheel_angles: np.ndarray) -> np.ndarray:
         """Cumulative signed pulses ((N, 2) int64) for wheel rotations since the start
-        ((N, 2), rad; columns left, right)."""
+        ((N, 2), rad; columns left, right): encoders that know the direction."""
         return np.floor(wheel_angles * (self.params.slots / _TWO_PI) + self._phase).astype(np.int64)
+
+    def single_channel(self, travel: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """Cumulative pulses ((N, 2) int64) as the UNO counts them: the pulses of the unsigned
+        wheel rotation ``travel`` ((N, 2) rad since the start, at consecutive times whose
+        first row is the last row of the previous call) each signed by the commanded
+        ``direction`` (2,) in force. Row 0 is the count carried from the previous call."""
+        pulses = np.floor(travel * (self.params.slots / _TWO_PI) + self._phase).astype(np.int64)
+        steps = np.diff(pulses, axis=0) * np.asarray(direction, dtype=np.int64)
+        out = np.vstack([self._signed, self._signed + np.cumsum(steps, axis=0)])
+        self._signed = out[-1].copy()
+        return out

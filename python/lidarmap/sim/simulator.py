@@ -31,7 +31,7 @@ from ..io.recording import (
     Recording,
 )
 from ._params import check, params_from_dict
-from .robot import DISCRETE_COMMANDS, DiffDrive, MotionChunk, RobotParams
+from .robot import DISCRETE_COMMANDS, DiffDrive, MotionChunk, RobotErrors, RobotParams
 from .sensors import EncoderParams, GyroParams, LidarParams, Lm393Encoders, Mpu6050Gyro, X4Lidar
 from .world import World
 
@@ -139,8 +139,11 @@ class Simulator:
         self.start = as_pose(start, "start").copy()
         self.seed = int(seed)
         p = self.params
-        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(6)]
-        self._drive = DiffDrive(p.robot, self.start, p.physics_rate, rngs[0])
+        # Child i of a SeedSequence does not depend on how many are spawned: the seventh
+        # (the robot's systematic errors) leaves the streams of the first six as they were.
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(7)]
+        self.robot_errors = RobotErrors.draw(p.robot, rngs[6])
+        self._drive = DiffDrive(p.robot, self.start, p.physics_rate, rngs[0], self.robot_errors)
         self._lidar = X4Lidar(p.lidar, rngs[1], rngs[2])
         self._gyro = Mpu6050Gyro(p.gyro, rngs[3], rngs[4])
         self._encoders = Lm393Encoders(p.encoders, rngs[5])
@@ -242,6 +245,7 @@ class Simulator:
             "start": self.start.tolist(),
             "params": self.params.to_dict(),
             "gyro_calibration": {"turn_on_bias": self._gyro.turn_on_bias, "bias_estimate": self._gyro.bias_estimate},
+            "robot_errors": {"wheel_radii": list(self.robot_errors.wheel_radii), "turn_track": self.robot_errors.turn_track},
             "world": self.world.to_dict(),
         }
 
@@ -289,8 +293,12 @@ class Simulator:
     def _sample_encoders(self, motion: MotionChunk, k1: int) -> EncoderTicks:
         first, stop = self._range("encoders", k1, self.params.encoders.sample_rate)
         t = np.arange(first, stop, dtype=np.float64) / self.params.encoders.sample_rate
-        wheels = np.column_stack([np.interp(t, motion.t, motion.wheels[:, i]) for i in (0, 1)])
-        ticks = self._encoders.ticks(wheels)
+        if self.params.robot.model == "ideal":  # encoders that know the direction
+            wheels = np.column_stack([np.interp(t, motion.t, motion.wheels[:, i]) for i in (0, 1)])
+            ticks = self._encoders.ticks(wheels)
+        else:  # single channel, signed by the commanded direction (the UNO's rule)
+            counts = self._encoders.single_channel(motion.travel, motion.direction)
+            ticks = counts[np.clip(np.round((t - motion.t[0]) / motion.dt).astype(np.int64), 0, len(counts) - 1)]
         return EncoderTicks(t=t, left=ticks[:, 0], right=ticks[:, 1])
 
     def _sample_truth(self, motion: MotionChunk, k1: int) -> GroundTruth:
