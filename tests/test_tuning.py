@@ -83,8 +83,9 @@ def test_evaluation_matches_an_independent_ate(tiny_runs):
     cfg = MapperConfig.preset("default")
     ev = evaluate_config(cfg, tiny_runs, names=["q_xy"])
     m = run_mapper(cfg, run)
-    # The same ATE from lidarmap.evaluation with the truth's nearest sample (100 Hz: within 5 ms).
-    assert ev.ate == pytest.approx(ate(m.corrected, run.groundtruth, max_dt=0.006).translation.rmse, rel=0.05)
+    # The same ATE from lidarmap.evaluation with the truth's nearest sample (100 Hz: within
+    # 5 ms, up to 2 mm at 0.44 m/s, against an ATE of about 6 mm).
+    assert ev.ate == pytest.approx(ate(m.corrected, run.groundtruth, max_dt=0.006).translation.rmse, rel=0.15)
     r_nees, r_nis = consistency(m, run.groundtruth)
     assert ev.nees_ratio == pytest.approx(r_nees) and ev.nis_ratio == pytest.approx(r_nis)
     assert ev.objective == ev.ate and ev.values == {"q_xy": cfg.ekf.Q[0]}
@@ -95,7 +96,7 @@ def test_evaluation_matches_an_independent_ate(tiny_runs):
 def test_tuning_improves_the_ate_and_the_config_round_trips(tiny_runs, tmp_path):
     result = tune(tiny_runs, budget=20.0, max_evals=15, progress=False)
     assert len(result.history) <= 15
-    assert result.best.ate < 0.5 * result.start.ate  # 0.012 m -> about 0.003 m
+    assert result.best.ate < 0.75 * result.start.ate  # 0.006 m -> about 0.0035 m
     assert result.best.ate == min(h.ate for h in result.history)
     # The returned configuration reproduces the best ATE, also after a YAML round trip.
     path = tmp_path / "tuned.yaml"
@@ -103,7 +104,8 @@ def test_tuning_improves_the_ate_and_the_config_round_trips(tiny_runs, tmp_path)
     back = MapperConfig.from_yaml(path)
     assert back.to_dict() == result.config.to_dict()
     assert evaluate_config(back, tiny_runs).ate == pytest.approx(result.best.ate, rel=1e-9)
-    assert set(result.best.values) == {"q_xy", "q_theta", "r_xy", "r_theta", "gyro_variance"}
+    # The default preset predicts its encoders with odometry_noise and takes R from ICP.
+    assert set(result.best.values) == {"odometry_path", "odometry_turn", "gyro_variance", "icp_covariance_scale"}
     assert "ATE" in result.summary()
 
 

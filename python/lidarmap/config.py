@@ -29,7 +29,7 @@ from typing import Any, Dict, List, Mapping, Optional, Union
 import numpy as np
 import yaml
 
-from .core.defaults import DEFAULT_EKF, DEFAULT_GRID, THESIS_EKF, THESIS_GRID
+from .core.defaults import DEFAULT_EKF, DEFAULT_GRID, DEFAULT_ODOMETRY_NOISE, THESIS_EKF, THESIS_GRID
 from .core.icp import KERNELS as _ICP_KERNELS
 from .core.icp import METHODS as _ICP_METHODS
 from .core.posegraph import KERNELS as _GRAPH_KERNELS
@@ -131,6 +131,12 @@ class EkfConfig:
     heading_from : "icp+gyro" (the ICP pose's heading and a separate gyro update) or
         "gyro" (the thesis: z = [t_x, t_y, theta_gyro]).
     observation_bug : reproduce the published program's z = [0, 0, theta_gyro].
+    odometry_noise : the robot's own wheel odometry (encoders, or the commands in force)
+        predicts with noise that grows with the motion instead of with time (Chong & Kleeman
+        1997; docs/odometry_errors.md): variance along the path per metre travelled (m^2/m),
+        heading variance per metre travelled (rad^2/m) and per radian turned (rad^2/rad). A
+        robot standing still then gains no uncertainty. None: ``Q dt`` (the thesis). A log's
+        odometry and scan-only mapping always predict with ``Q dt``.
     """
 
     P0: List[float] = field(default_factory=lambda: list(DEFAULT_EKF["P0"]))
@@ -142,6 +148,23 @@ class EkfConfig:
     gyro_variance: Optional[float] = 1e-4
     heading_from: str = "icp+gyro"
     observation_bug: bool = False
+    odometry_noise: Optional[List[float]] = field(default_factory=lambda: list(DEFAULT_ODOMETRY_NOISE))
+
+
+def _yaml_where(exc: BaseException) -> str:
+    """' at line L, column C: problem' of a YAML parser error (one line, no parser dump)."""
+    mark, problem = getattr(exc, "problem_mark", None), getattr(exc, "problem", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return f"{where}: {problem}" if problem else (where or f": {type(exc).__name__}")
+
+
+def _three_nonnegative(value: Any) -> bool:
+    """True for three finite numbers >= 0."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return v.shape == (3,) and bool(np.isfinite(v).all() and (v >= 0).all())
 
 
 @dataclass
@@ -283,7 +306,7 @@ class MapperConfig:
                 icp=IcpConfig(mode="scan_to_scan", method="point_to_point", max_distance=0.04, max_iterations=500,
                               tolerance=1e-6, kernel="none", min_fitness=0.0, max_rmse=float("inf"), recover=False),
                 ekf=EkfConfig(**{k: list(v) for k, v in THESIS_EKF.items()}, r_from_icp=False, gyro_variance=None,
-                              heading_from="gyro"),
+                              heading_from="gyro", odometry_noise=None),
                 grid=GridConfig(**{k: THESIS_GRID[k] for k in ("size", "resolution", "p_occ", "p_free", "growable")}),
                 loop=LoopConfig(enabled=False),
             )
@@ -344,7 +367,7 @@ class MapperConfig:
         except UnicodeDecodeError as exc:
             raise ConfigError(f"{p}: not UTF-8 text: {exc}") from None
         except (yaml.YAMLError, RecursionError) as exc:
-            raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+            raise ConfigError(f"{p}: not valid YAML{_yaml_where(exc)}") from None
         return cls.from_dict(data or {}, where=str(p))
 
     def to_yaml(self, path: Union[str, Path, None] = None) -> str:
@@ -383,6 +406,7 @@ class MapperConfig:
             _check(v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),
                    f"ekf.{name}", f"three {'non-negative' if nonneg else 'positive'} variances")
         _check(e.gyro_variance is None or float(e.gyro_variance) > 0, "ekf.gyro_variance", "> 0 (rad^2) or null")
+        _check(e.odometry_noise is None or _three_nonnegative(e.odometry_noise), "ekf.odometry_noise", "three non-negative variance rates (m^2/m, rad^2/m, rad^2/rad) or null")
         _check(e.heading_from in ("icp+gyro", "gyro"), "ekf.heading_from", "'icp+gyro' or 'gyro'")
         _check(e.icp_covariance_scale > 0, "ekf.icp_covariance_scale", "> 0")
         _check(g.size > 0 and g.resolution > 0, "grid.size/resolution", "> 0 (m)")

@@ -9,6 +9,13 @@
 ``DEFAULT_EKF``
     The filter of lidarmap's default preset, and of :class:`lidarmap.EKF` when no
     covariance is given.
+``DEFAULT_ODOMETRY_NOISE``
+    The default preset's wheel-odometry noise (``EkfConfig.odometry_noise``), variance rates
+    that follow from the virtual robot's error model (docs/odometry_errors.md): 4e-4 m^2 per
+    m along the path (2 cm after 1 m: wheel radii within +-0.5 % and a few % slip), 5e-3
+    rad^2 per m of heading (0.07 rad after 1 m: wheels differing by 1 % on a 135 mm track)
+    and 0.035 rad^2 per rad turned (0.47 rad, 7.5 %, after a turn in place: the effective
+    track's 5-10 %).
 ``THESIS_GRID`` / ``DEFAULT_GRID``
     The occupancy grid of the thesis (a 4 m square of 40 mm cells, p_occ / p_free =
     0.6 / 0.4, fixed size) and of the default preset (20 mm cells, 0.7 / 0.45, growable).
@@ -20,7 +27,15 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-__all__ = ["DEFAULT_EKF", "DEFAULT_GRID", "MM2", "THESIS_EKF", "THESIS_GRID", "THESIS_Q_BALANCED"]
+__all__ = [
+    "DEFAULT_EKF",
+    "DEFAULT_GRID",
+    "DEFAULT_ODOMETRY_NOISE",
+    "MM2",
+    "THESIS_EKF",
+    "THESIS_GRID",
+    "THESIS_Q_BALANCED",
+]
 
 MM2 = 1e-6  #: m^2 per mm^2
 
@@ -40,6 +55,8 @@ DEFAULT_EKF = MappingProxyType(
         "R": (1e-4, 1e-4, 1e-4),
     }
 )
+
+DEFAULT_ODOMETRY_NOISE = (4e-4, 5e-3, 0.035)
 
 THESIS_GRID = MappingProxyType(
     {

@@ -52,7 +52,7 @@ from ..core.se2 import _between, _compose, _pose_of, compose, inverse, pose_to_m
 from ..io.recording import LidarSamples, Recording
 from .assembly import RevolutionAssembler, deskew
 from .matching import LOST_AFTER, LocalMap, ScanMatcher
-from .motion import CONSTANT_VELOCITY_NOISE, MotionInput, increment_sigmas
+from .motion import CONSTANT_VELOCITY_NOISE, MotionInput, increment_sigmas, odometry_sigmas
 from .policy import FilterPolicy
 
 __all__ = ["Mapper", "MapperStats"]
@@ -156,6 +156,7 @@ class Mapper:
         self._previous_points: Optional[np.ndarray] = None  # scan to scan
         self._t_acc = np.eye(3)  # the thesis's accumulated scan-to-scan transform (eq. 28)
         self._last_log_odometry: Optional[np.ndarray] = None
+        self._wheel_odometry = False  # predicting with odometry_noise (the robot's own wheels)
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
         # Loop closure (config.loop.enabled): every revolution's points in its sensor frame,
@@ -346,7 +347,8 @@ class Mapper:
             if not m.ok:
                 self._refused(m.why)
             if self._trust(m.result.iterations, m.ok):
-                self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered)
+                gate = self._wheel_odometry and self._failures < LOST_AFTER
+                self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered, gate=gate)
                 self.stats.gyro_updates = self.policy.gyro_updates
                 trusted = True
         pose = self.ekf.x
@@ -386,7 +388,14 @@ class Mapper:
 
     # ------------------------------------------------------------------ prediction
     def _predict(self, v: float, w: float, dt: float) -> None:
-        self.ekf.predict(v, w, dt)
+        rates = self.config.ekf.odometry_noise
+        if rates is None:
+            self.ekf.predict(v, w, dt)  # Q dt
+        else:  # noise that grows with the motion (motion.odometry_sigmas)
+            self._wheel_odometry = True
+            delta = np.asarray(_core.unicycle_motion(np.zeros(3), v, w, dt))
+            self._predict_increment(delta, 0.0, odometry_sigmas(delta, rates, self.config.robot.track))
+            self.stats.predictions -= 1  # counted once, below
         self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, v, w, dt))
         self.stats.predictions += 1
 

@@ -22,7 +22,7 @@ from ..config import RobotConfig
 from ..io.recording import VELOCITY_COMMAND
 from .odometry import body_velocity, rpm_from_pulses, wheel_angular_speed, wheel_linear_speed
 
-__all__ = ["MotionInput", "CONSTANT_VELOCITY_NOISE", "increment_sigmas"]
+__all__ = ["MotionInput", "CONSTANT_VELOCITY_NOISE", "increment_sigmas", "odometry_sigmas"]
 
 # Without odometry the next increment is the last one (constant velocity), give or take half
 # of it: alpha1..alpha4 of the odometry motion model (rad per rad, rad per m, m per m, m per
@@ -40,6 +40,19 @@ def increment_sigmas(delta, model) -> np.ndarray:
     st = a3 * trans + a4 * rot + f_t
     sr = a1 * rot + a2 * trans + f_r
     return np.array([st, st, sr])
+
+
+def odometry_sigmas(delta, rates, track: float) -> np.ndarray:
+    """Standard deviations (m, m, rad) in the robot frame of a wheel-odometry increment
+    ``delta`` (dx m, dy m, dtheta rad) of a differential drive with the given ``track`` (m)
+    under ``rates`` = (m^2 per m of wheel travel, rad^2 per m, rad^2 per rad turned).
+    Variances grow with the distance each wheel rolls (Chong & Kleeman 1997), so a turn in
+    place, where the wheels roll but the centre does not move, is uncertain too, and the
+    sum over any cut of a path into steps is the same."""
+    k_d, k_ts, k_tt = rates
+    s, r = math.hypot(delta[0], delta[1]), abs(delta[2])
+    rolled = 0.5 * (abs(s - 0.5 * track * r) + (s + 0.5 * track * r))  # mean of |ds_l|, |ds_r|
+    return np.sqrt([k_d * rolled, 0.0, k_ts * rolled + k_tt * r])
 
 
 class MotionInput:

@@ -24,6 +24,10 @@ from ..core.se2 import _between, _pose_of
 __all__ = ["FilterPolicy"]
 
 
+#: 99.9 % quantile of the chi-square distribution with 3 degrees of freedom.
+CHI2_3DOF_999 = 16.27
+
+
 class FilterPolicy:
     """Apply observations to ``ekf`` by the rules of ``config`` (see the module docstring).
 
@@ -37,6 +41,7 @@ class FilterPolicy:
         self.heading_at = heading_at
         self.nis: List[Tuple[float, float, int]] = []
         self.gyro_updates = 0
+        self.gated = 0  # recovered alignments left out by the gate of :meth:`apply`
 
     def observation_noise(self, r: IcpResult) -> np.ndarray:
         """R (m^2, rad^2) of an ICP pose."""
@@ -45,14 +50,27 @@ class FilterPolicy:
             return np.diag(e.R)
         return e.icp_covariance_scale * 0.5 * (r.covariance + r.covariance.T) + np.diag(e.r_floor)
 
-    def apply(self, r: IcpResult, t: float, *, recovered: bool = False) -> bool:
+    def apply(self, r: IcpResult, t: float, *, recovered: bool = False, gate: bool = False) -> bool:
         """Correct the filter with the trusted alignment ``r`` at time t; True when it
-        restarted the filter from the alignment instead (a relocalisation)."""
+        restarted the filter from the alignment instead (a relocalisation).
+
+        With ``gate`` (the prediction's covariance comes from a motion model, and the robot
+        is not lost), a recovered alignment is an observation like any other: fused by the
+        update when it is plausible under P + R (squared Mahalanobis distance within the
+        99.9 % chi-square bound of 3 dof, 16.27), left out otherwise. Where the geometry
+        leaves a direction weakly constrained another start slides along it, and the ICP
+        covariance understates by how much."""
         z, R = _pose_of(r.matrix), self.observation_noise(r)
         if recovered:
             d = _between(self.ekf.x, z)
             i = self.config.icp
-            if math.hypot(d[0], d[1]) > i.max_distance or abs(d[2]) > i.recover_step:
+            if gate:
+                e = z - self.ekf.x
+                e[2] = math.remainder(e[2], 2.0 * math.pi)
+                if float(e @ np.linalg.solve(self.ekf.P + R, e)) > CHI2_3DOF_999:
+                    self.gated += 1
+                    return False
+            elif math.hypot(d[0], d[1]) > i.max_distance or abs(d[2]) > i.recover_step:
                 self.ekf.reset(z, R)
                 return True
         self.update(z, R, t)

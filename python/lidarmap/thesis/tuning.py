@@ -22,6 +22,9 @@ Parameters (``PARAMETERS``; SI units)
 ``r_x``, ``r_y``               the x or y entry alone
 ``gyro_variance``              the gyro heading observation (rad^2)
 ``icp_covariance_scale``       factor on the ICP covariance when R comes from ICP
+``odometry_path``,             the wheel-odometry noise ``ekf.odometry_noise`` (m^2 per m,
+``odometry_heading``,          rad^2 per m, rad^2 per rad): what the robot's own encoders
+``odometry_turn``              predict with instead of ``Q dt`` when it is set
 ============================  =====================================================
 
 Example
@@ -35,12 +38,13 @@ True
 """
 from __future__ import annotations
 
+import argparse
 import copy
 import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -112,6 +116,21 @@ def _scalar(name: str):
     return get, put
 
 
+def _odometry(index: Sequence[int]):
+    def get(c: MapperConfig) -> float:
+        if c.ekf.odometry_noise is None:
+            raise ValueError("ekf.odometry_noise is null in the base configuration: set it before tuning it")
+        return float(c.ekf.odometry_noise[index[0]])
+
+    def put(c: MapperConfig, v: float) -> None:
+        values = [float(x) for x in c.ekf.odometry_noise]
+        for i in index:
+            values[i] = float(v)
+        c.ekf.odometry_noise = values
+
+    return get, put
+
+
 PARAMETERS: Dict[str, Parameter] = {p.name: p for p in (
     Parameter("q_xy", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0, 1))),
     Parameter("q_x", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0,))),
@@ -123,11 +142,20 @@ PARAMETERS: Dict[str, Parameter] = {p.name: p for p in (
     Parameter("r_theta", "rad^2", (1e-8, 1e0), *_diag("R", (2,), fixed_r=True)),
     Parameter("gyro_variance", "rad^2", (1e-8, 1e0), *_scalar("gyro_variance")),
     Parameter("icp_covariance_scale", "1", (1e-2, 1e4), *_scalar("icp_covariance_scale")),
+    Parameter("odometry_path", "m^2/m", (1e-8, 1e-1), *_odometry((0,))),
+    Parameter("odometry_heading", "rad^2/m", (1e-8, 1e0), *_odometry((1,))),
+    Parameter("odometry_turn", "rad^2/rad", (1e-8, 1e0), *_odometry((2,))),
 )}
 
 #: What :func:`tune` searches unless told otherwise (``gyro_variance`` only when the base
-#: configuration has a separate gyro update).
+#: configuration has a separate gyro update; the odometry noise instead of ``q_xy`` and
+#: ``q_theta`` when the base predicts the robot's encoders with ``ekf.odometry_noise``, as
+#: the default preset does).
 DEFAULT_PARAMETERS = ("q_xy", "q_theta", "r_xy", "r_theta", "gyro_variance")
+ODOMETRY_PARAMETERS = ("odometry_path", "odometry_turn", "r_xy", "r_theta", "gyro_variance")
+#: With R from the ICP covariance (``ekf.r_from_icp``) the factor on it is searched instead
+#: of a fixed R, so that tuning leaves the base's choice alone.
+R_FROM_ICP_PARAMETERS = ("icp_covariance_scale",)
 
 
 def _check_names(names: Sequence[str]) -> List[str]:
@@ -395,11 +423,33 @@ class TuningResult:
     seconds: float
 
     def summary(self) -> str:
+        """What the search did and every value the tuned configuration changes, one a line."""
         lines = [f"{len(self.history)} evaluations in {self.seconds:.1f} s ({self.stopped}); "
                  f"ATE {self.start.ate:.4f} m -> {self.best.ate:.4f} m"]
         for name, v in self.best.values.items():
             lines.append(f"  {name:<22} {self.start.values.get(name, float('nan')):.3g} -> {v:.3g} {PARAMETERS[name].unit}")
+        changes = config_changes(self.start.config, self.config)
+        if changes:
+            lines.append("the tuned configuration changes:")
+            lines += [f"  {key}: {a} -> {b}" for key, a, b in changes]
+        else:
+            lines.append("the tuned configuration is the base configuration (nothing beat it)")
         return "\n".join(lines)
+
+
+def config_changes(before: MapperConfig, after: MapperConfig) -> List[Tuple[str, Any, Any]]:
+    """(key path, old, new) of every value that differs between two configurations."""
+    def flat(d: Mapping[str, Any], prefix: str = "") -> Dict[str, Any]:
+        out: Dict[str, Any] = {}
+        for k, v in d.items():
+            if isinstance(v, Mapping):
+                out.update(flat(v, f"{prefix}{k}."))
+            else:
+                out[f"{prefix}{k}"] = v
+        return out
+
+    a, b = flat(before.to_dict()), flat(after.to_dict())
+    return [(k, a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
 
 
 class _Stop(Exception):
@@ -418,10 +468,13 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
     runs : :class:`TuningRun` objects (see :func:`runs_from_scenario`, :func:`runs_from_log`).
     base : the configuration to start from and to keep everything else of (default: the
         "default" preset).
-    parameters : names from ``PARAMETERS`` (default: ``DEFAULT_PARAMETERS``, without
+    parameters : names from ``PARAMETERS`` (default: ``DEFAULT_PARAMETERS``, or
+        ``ODOMETRY_PARAMETERS`` when the base has ``ekf.odometry_noise``; ``icp_covariance_scale``
+        instead of ``r_xy`` and ``r_theta`` when its R comes from ICP; without
         ``gyro_variance`` when the base has no separate gyro update).
     bounds : {name: (low, high)} in the parameter's SI unit, instead of its default bounds.
-    budget : wall-time limit of the search, s (one mapper evaluation in progress finishes).
+    budget : wall-time limit of the search, s: no evaluation starts that would, at the pace
+        of the ones before it, end after it (the base's evaluation always runs).
     max_evals : the most evaluations (each maps every run once), the base's included.
     consistency_weight : w of the objective ATE x (1 + w (ln(NEES/3)^2 + ln(NIS/dof)^2)); 0: ATE alone.
     progress : show a tqdm progress bar with the best ATE so far.
@@ -435,7 +488,10 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
         raise TypeError(f"base must be a MapperConfig, got {type(base).__name__}")
     if parameters is None:
         separate_gyro = base.ekf.gyro_variance is not None and base.ekf.heading_from == "icp+gyro"
-        parameters = [p for p in DEFAULT_PARAMETERS if p != "gyro_variance" or separate_gyro]
+        default = list(DEFAULT_PARAMETERS if base.ekf.odometry_noise is None else ODOMETRY_PARAMETERS)
+        if base.ekf.r_from_icp:
+            default = [p for p in default if p not in ("r_xy", "r_theta")] + list(R_FROM_ICP_PARAMETERS)
+        parameters = [p for p in default if p != "gyro_variance" or separate_gyro]
     names = _check_names(parameters)
     budget = float(budget)
     if not (budget > 0.0) or not math.isfinite(budget):
@@ -452,7 +508,13 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
     history: List[Evaluation] = []
     cache: Dict[tuple, float] = {}
     t_start = time.perf_counter()
-    bar = tqdm(total=int(max_evals), desc="tune", unit="eval", disable=not progress, leave=False)
+    # The bar counts the budget's seconds, so that its ETA is the time the search may still take.
+    bar = tqdm(total=budget, desc="tune", unit="s", disable=not progress, leave=False,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}{postfix}]")
+
+    def tick() -> None:
+        bar.n = min(time.perf_counter() - t_start, budget)
+        bar.set_postfix_str(f"{len(history)} evals, best ATE {min(h.ate for h in history):.4f} m")
 
     def evaluate(x: np.ndarray) -> float:
         key = tuple(np.round(x, 9))
@@ -460,20 +522,21 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
             return cache[key]
         if len(history) >= max_evals:
             raise _Stop("max_evals")
-        if history and time.perf_counter() - t_start >= budget:
+        # Start no evaluation that would not end within the budget: each takes about as
+        # long as the ones before it (the same runs are mapped every time).
+        if history and time.perf_counter() - t_start + _typical_seconds(history) > budget:
             raise _Stop("budget")
         values = {n: float(10.0 ** v) for n, v in zip(names, np.clip(x, lo, hi))}
         ev = evaluate_config(apply_values(base, values), runs, consistency_weight=w, names=names)
         history.append(ev)
         cache[key] = ev.objective
-        bar.update(1)
-        bar.set_postfix(ate=f"{min(h.ate for h in history):.4f} m")
+        tick()
         return ev.objective
 
     stopped = "converged"
     try:
         history.append(evaluate_config(base, runs, consistency_weight=w, names=names))  # the base as given
-        bar.update(1)
+        tick()
         minimize(evaluate, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
                  options={"initial_simplex": _simplex(x0, lo, hi), "xatol": 0.02, "fatol": 1e-6,
                           "maxfev": int(max_evals) + 10})
@@ -483,6 +546,11 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
         bar.close()
     best = min(history, key=lambda h: h.objective)
     return TuningResult(copy.deepcopy(best.config), best, history[0], history, stopped, time.perf_counter() - t_start)
+
+
+def _typical_seconds(history: Sequence[Evaluation]) -> float:
+    """The median time of the last few evaluations, s."""
+    return float(np.median([h.seconds for h in history[-5:]]))
 
 
 def _log_bounds(names: Sequence[str], bounds: Mapping[str, Tuple[float, float]]) -> Tuple[np.ndarray, np.ndarray]:
@@ -511,6 +579,30 @@ def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, step: float = 1.0) 
 
 # ------------------------------------------------------------------ the command line
 
+def _seed_list(text: str) -> List[int]:
+    """argparse type of ``--seeds``: comma-separated whole numbers >= 0."""
+    parts = [s.strip() for s in str(text).split(",") if s.strip()]
+    if not parts or not all(s.isdigit() for s in parts):
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers >= 0 such as 0,1,2, got {text!r}")
+    return [int(s) for s in parts]
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (v > 0.0) or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return v
+
+
+def _evals(text: str) -> int:
+    if not text.strip().isdigit() or int(text) < 2:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 2, got {text!r}")
+    return int(text)
+
+
 def add_tune_command(subparsers) -> None:
     """Register ``lidarmap tune LOG --out config.yaml`` on an argparse subparsers object."""
     p = subparsers.add_parser(
@@ -520,13 +612,16 @@ def add_tune_command(subparsers) -> None:
     p.add_argument("log", metavar="LOG", help="a lidarmap log with a ground-truth stream, or a scenario name "
                                               "(thesis-a, thesis-b, office-loop, cluttered-room)")
     p.add_argument("--out", required=True, help="where to write the tuned configuration (YAML)")
-    p.add_argument("--preset", default="default", help="base preset (default: %(default)s)")
+    p.add_argument("--preset", default="default", choices=["default", "thesis"], help="base preset (default: %(default)s)")
     p.add_argument("--config", help="base configuration YAML (instead of --preset)")
-    p.add_argument("--seeds", default="0", help="scenario seeds to tune on, comma-separated (default: %(default)s)")
-    p.add_argument("--duration", type=float, help="use only the first DURATION s of each run")
-    p.add_argument("--params", help=f"comma-separated parameters (default: {','.join(DEFAULT_PARAMETERS)})")
-    p.add_argument("--budget", type=float, default=120.0, help="time limit, s (default: %(default)s)")
-    p.add_argument("--max-evals", type=int, default=100, help="most evaluations (default: %(default)s)")
+    p.add_argument("--seeds", type=_seed_list, default=[0],
+                   help="scenario seeds to tune on, comma-separated (default: 0)")
+    p.add_argument("--duration", type=_positive_seconds, help="use only the first DURATION s of each run")
+    p.add_argument("--params", help=f"comma-separated parameters of {', '.join(PARAMETERS)} (default: "
+                                    f"{','.join(ODOMETRY_PARAMETERS)} with R from ICP: see lidarmap.thesis.tuning.tune)")
+    p.add_argument("--budget", type=_positive_seconds, default=120.0,
+                   help="time limit of the whole command, s, simulating the runs included (default: %(default)s)")
+    p.add_argument("--max-evals", type=_evals, default=100, help="most evaluations, >= 2 (default: %(default)s)")
     p.add_argument("--consistency", type=float, default=0.0,
                    help="weight of the NEES/NIS consistency factor (default: %(default)s: ATE alone)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -535,14 +630,15 @@ def add_tune_command(subparsers) -> None:
 
 def tune_command(args) -> int:
     """Handler of ``lidarmap tune``; returns the exit status."""
+    t0 = time.perf_counter()
     base = MapperConfig.from_yaml(args.config) if args.config else MapperConfig.preset(args.preset)
     if Path(args.log).is_file():
         runs = runs_from_log(args.log, args.duration)
     else:
-        seeds = [int(s) for s in str(args.seeds).split(",") if s.strip()]
-        runs = runs_from_scenario(args.log, seeds, args.duration)
+        runs = runs_from_scenario(args.log, args.seeds, args.duration)
     params = [s.strip() for s in args.params.split(",")] if args.params else None
-    result = tune(runs, base, parameters=params, budget=args.budget, max_evals=args.max_evals,
+    left = args.budget - (time.perf_counter() - t0)  # the budget covers preparing the runs too
+    result = tune(runs, base, parameters=params, budget=max(left, 1e-3), max_evals=args.max_evals,
                   consistency_weight=args.consistency, progress=not args.no_progress)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
