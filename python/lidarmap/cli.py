@@ -179,10 +179,19 @@ def cmd_eval(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line, ``lidarmap CMD: error: ...`` (the usage
+    stays with ``--help``); the subcommands' parsers are of this class too."""
+
+    def error(self, message: str):  # type: ignore[override]
+        text = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    ap = argparse.ArgumentParser(prog="lidarmap", description="Map a static environment from a low-cost 2D LiDAR robot.")
+    ap = _Parser(prog="lidarmap", description="Map a static environment from a low-cost 2D LiDAR robot.")
     ap.add_argument("--version", action="version", version=f"lidarmap {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

@@ -85,7 +85,8 @@ def detect_format(path) -> str:
     name = _sniff(path)
     if name is None:
         raise LogFormatError(path, None, "could not detect the log format (empty, or none of "
-                                         f"{', '.join(FORMATS)}); pass format=")
+                                         f"{', '.join(FORMATS)}); name the format "
+                                         "(--format on the command line, format= in Python)")
     return name
 
 

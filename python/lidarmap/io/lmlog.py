@@ -439,7 +439,7 @@ class _Reader:
                     p, None,
                     f"the {bytes(kind).decode().strip()} chunk at byte {pos} declares {length} bytes, more than "
                     f"{self.limits.max_chunk_bytes} (the limit max_chunk_bytes): a damaged length field "
-                    "(read_log(..., salvage=True) skips it), or raise the limit if the file is genuine "
+                    "(read_log(..., salvage=True), --salvage on the command line, skips it), or raise the limit if the file is genuine "
                     "(lidarmap.io.read_limits(max_chunk_bytes=...), --max-chunk-bytes on the command line)")
             total = _CHUNK_HEAD.size + length + _CRC.size
             data = self.b.peek(total)

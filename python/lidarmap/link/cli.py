@@ -61,9 +61,11 @@ def add_link_commands(subparsers) -> None:
     src.add_argument("--connect", type=_address, metavar="HOST:PORT", help="the robot's address (thesis: port 80)")
     src.add_argument("--serial", metavar="PORT", help="an X4 on a serial port (128000 baud), e.g. /dev/ttyUSB0")
     _link_options(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for map.pgm/yaml/png, trajectories")
+    p.add_argument("--out", type=Path, default=Path("out/run"), metavar="DIR",
+                   help="folder for map.pgm/yaml/png, trajectories (default: out/run)")
     p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: at Ctrl-C)")
-    p.add_argument("--preset", default="default", help="mapper preset: default or thesis")
+    p.add_argument("--preset", default="default", choices=["default", "thesis"],
+                   help="mapper preset (default: %(default)s)")
     p.add_argument("--config", type=Path, metavar="FILE", help="mapper configuration YAML (instead of --preset)")
     p.add_argument("--no-window", action="store_true", help="do not show the map while it grows")
     p.set_defaults(func=run_command)
@@ -193,8 +195,12 @@ def sim_robot_command(args) -> int:
         server = SimRobotServer(scenario.simulator(args.seed), host=args.host, port=args.port,
                                 protocol=args.protocol, rate=args.rate, key=args.key)
         server.start()
-    except (OSError, ValueError) as exc:
-        print(f"lidarmap sim-robot: {exc}", file=sys.stderr)
+    except OSError as exc:  # the port in use, an address not of this machine
+        why = exc.strerror or str(exc)
+        print(f"lidarmap sim-robot: error: cannot listen on {args.host}:{args.port}: {why}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
+        print(f"lidarmap sim-robot: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     done = threading.Event()
     if threading.current_thread() is threading.main_thread():
