@@ -40,6 +40,32 @@ def _add_mapping_options(p: argparse.ArgumentParser, out_default: str) -> None:
     p.add_argument("--config", help="a YAML configuration file (overrides --preset; see config.yaml in any output)")
     p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
     p.add_argument("--no-window", action="store_true", help="do not open the live matplotlib window")
+    add_image_options(p)
+
+
+def _figure_size(text: str):
+    """argparse type of ``--size``: WxH in inches, e.g. 12x9."""
+    parts = str(text).lower().split("x")
+    try:
+        w, h = (float(v) for v in parts)
+    except ValueError:
+        w = h = float("nan")
+    if len(parts) != 2 or not (0 < w <= 200 and 0 < h <= 200):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in inches, each in (0, 200], such as 12x9, got {text!r}")
+    return (w, h)
+
+
+def _dpi(text: str) -> int:
+    if not text.strip().isdigit() or not 10 <= int(text) <= 1200:
+        raise argparse.ArgumentTypeError(f"expected a whole number of dots per inch in [10, 1200], got {text!r}")
+    return int(text)
+
+
+def add_image_options(p: argparse.ArgumentParser) -> None:
+    """``--size WxH`` (inches) and ``--dpi N`` of the PNG figures a command writes."""
+    p.add_argument("--size", type=_figure_size, metavar="WxH",
+                   help="size of map.png in inches, e.g. 12x9 (default: one map cell per pixel, at most 4000 pixels)")
+    p.add_argument("--dpi", type=_dpi, default=120, help="resolution of the PNG figures, dots per inch (default: %(default)s)")
 
 
 def _write_obstacles(run, out: Path) -> Optional[float]:
@@ -58,10 +84,11 @@ def _write_obstacles(run, out: Path) -> Optional[float]:
     return table.mae_mm
 
 
-def _finish(run, out: Path, title: str, t0: float) -> None:
+def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
     from .accuracy.metrics import trajectory_ate
 
-    files = run.mapper.save(out, groundtruth=run.groundtruth, title=title)
+    files = run.mapper.save(out, groundtruth=run.groundtruth, title=title, dpi=getattr(args, "dpi", 120),
+                            size=getattr(args, "size", None))
     m = run.mapper
     print(f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
           f"wall {time.perf_counter() - t0:.2f} s")
@@ -103,7 +130,7 @@ def cmd_demo(args) -> int:
     t0 = time.perf_counter()
     run = run_scenario(args.scenario, config=_config(args), seed=args.seed, progress=True)
     out = Path(args.out)
-    _finish(run, out, f"{args.scenario} ({run.mapper.config.preset_name} preset)", t0)
+    _finish(run, out, f"{args.scenario} ({run.mapper.config.preset_name} preset)", t0, args)
     _show(run, not args.no_window)
     return 0
 
@@ -163,7 +190,7 @@ def cmd_replay(args) -> int:
     if run.mapper.loop_result is not None:
         lr = run.mapper.loop_result
         print(f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total")
-    _finish(run, Path(args.out), Path(args.log).name, t0)
+    _finish(run, Path(args.out), Path(args.log).name, t0, args)
     _show(run, not args.no_window)
     return 0
 

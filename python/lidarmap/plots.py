@@ -1,8 +1,9 @@
 """Figures in the thesis's style (docs/theory.md section 3.6).
 
 The map as an image with a reversed grey colour map (occupied dark), origin at the lower
-left, a colour bar "occupancy probability" from 0 to 1; the predicted trajectory black
-dashed, the corrected one green dashed, the robot as a red dot.
+left, a colour bar "occupancy probability" from 0 to 1 as tall as the map; the predicted
+trajectory black dashed, the corrected one green dashed, the robot as a red dot; space
+outside the grid grey, as unknown; the legend below the map.
 """
 from __future__ import annotations
 
@@ -10,22 +11,46 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["plot_map", "plot_trajectories", "LiveView"]
+__all__ = ["plot_map", "plot_trajectories", "native_size", "LiveView", "UNKNOWN_GREY"]
+
+
+#: Grey of unknown space (probability 0.5 in the reversed grey map): also the axes' background,
+#: so that what lies outside the grid reads as unknown, not as free.
+UNKNOWN_GREY = (0.5, 0.5, 0.5)
+
+
+def native_size(grid, *, dpi: float = 120.0, max_pixels: int = 4000, min_inches: float = 6.4):
+    """(width, height) in inches of a figure whose map axes show one cell per pixel at
+    ``dpi`` (the observed part of a growable grid), at most ``max_pixels`` on the longer
+    side and at least ``min_inches`` wide, with room for the colour bar and the legend."""
+    rows, cols = grid.shape
+    box = grid.observed_box() if getattr(grid, "growable", False) else None
+    if box is not None:
+        m = 2 * int(np.ceil(1.0 / grid.resolution))
+        rows, cols = box[1] - box[0] + m, box[3] - box[2] + m
+    scale = min(1.0, max_pixels / max(rows, cols, 1))
+    w = max(cols * scale / dpi, min_inches)
+    h = max(rows * scale / dpi * w / max(cols * scale / dpi, 1e-9), 3.0)
+    return (w / 0.78, h / 0.80 + 0.9)  # the axes take about 78 % x 80 %; a row for the legend
 
 
 def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None, ax=None,
-             title: str = "", colorbar: bool = True):
+             title: str = "", colorbar: bool = True, figsize=None):
     """Draw ``grid`` with trajectories ((N, 4) [t, x, y, theta] or (N, >=2) [x, y]);
-    ``optimized``: the loop-closed trajectory, drawn solid orange.
+    ``optimized``: the loop-closed trajectory, drawn solid orange, wide and under the others.
 
     Returns the figure. ``robot``: (x, y) of the red dot (default: the last corrected pose).
+    ``figsize``: (width, height) in inches of a new figure (default 6.4 x 5.6; see
+    :func:`native_size` for one cell per pixel). Space outside the grid is drawn unknown
+    (grey); the colour bar is as tall as the map; the legend sits below the map.
     """
     import matplotlib.pyplot as plt
 
     if ax is None:
-        fig, ax = plt.subplots(figsize=(6.4, 5.6))
+        fig, ax = plt.subplots(figsize=figsize or (6.4, 5.6))
     else:
         fig = ax.figure
+    ax.set_facecolor(UNKNOWN_GREY)
     # One image pixel per screen pixel at most (the axes' size at the figure's dpi; saving
     # at a higher dpi only enlarges them), so that matplotlib's resampling drops no wall.
     bbox = ax.get_window_extent()
@@ -33,7 +58,10 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimize
     im = ax.imshow(prob, cmap="gray_r", origin="lower", extent=extent, vmin=0.0,
                    vmax=1.0, interpolation="nearest")
     if colorbar:
-        fig.colorbar(im, ax=ax, label="occupancy probability", fraction=0.046, pad=0.04)
+        from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+        cax = make_axes_locatable(ax).append_axes("right", size="4%", pad=0.08)
+        fig.colorbar(im, cax=cax, label="occupancy probability")
     plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, optimized=optimized, robot=robot)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -100,24 +128,33 @@ def _xy(traj) -> Optional[np.ndarray]:
     return a[:, 1:3] if a.shape[1] >= 4 else a[:, :2]
 
 
-def plot_trajectories(ax, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None) -> None:
-    """Add the thesis's trajectory lines and the robot's red dot to ``ax`` (and the
-    loop-closed trajectory, solid orange, when given)."""
+def plot_trajectories(ax, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None,
+                      legend: str = "below") -> None:
+    """Add the thesis's trajectory lines and the robot's red dot to ``ax``: the loop-closed
+    trajectory (when given) wide, solid orange and underneath, the ground truth thin blue,
+    the predicted black dashed and the corrected green dashed on top, so that each stays
+    visible where they overlap. ``legend``: "below" the axes (outside the map), "inside",
+    or "none"."""
     p, c, g, o = _xy(predicted), _xy(corrected), _xy(groundtruth), _xy(optimized)
-    if g is not None:
-        ax.plot(g[:, 0], g[:, 1], color="tab:blue", lw=1.0, alpha=0.7, label="ground truth")
-    if p is not None:
-        ax.plot(p[:, 0], p[:, 1], "k--", lw=1.2, label="predicted")
-    if c is not None:
-        ax.plot(c[:, 0], c[:, 1], "--", color="green", lw=1.2, label="corrected")
     if o is not None:
-        ax.plot(o[:, 0], o[:, 1], "-", color="tab:orange", lw=1.0, label="loop-closed")
+        ax.plot(o[:, 0], o[:, 1], "-", color="tab:orange", lw=3.0, alpha=0.8, zorder=2, label="loop-closed")
+    if g is not None:
+        ax.plot(g[:, 0], g[:, 1], color="tab:blue", lw=1.0, alpha=0.8, zorder=3, label="ground truth")
+    if p is not None:
+        ax.plot(p[:, 0], p[:, 1], "k--", lw=1.2, zorder=4, label="predicted")
+    if c is not None:
+        ax.plot(c[:, 0], c[:, 1], "--", color="limegreen", lw=1.4, dashes=(4, 2), zorder=5, label="corrected")
     last = o if o is not None else c
     dot = robot if robot is not None else (last[-1] if last is not None else None)
     if dot is not None:
-        ax.plot([dot[0]], [dot[1]], "o", color="red", ms=6, label="robot")
-    if any(x is not None for x in (p, c, g, o)):
+        ax.plot([dot[0]], [dot[1]], "o", color="red", ms=6, zorder=6, label="robot")
+    if legend == "none" or not any(x is not None for x in (p, c, g, o)):
+        return
+    if legend == "inside":
         ax.legend(loc="upper right", fontsize=8)
+    else:
+        n = len(ax.get_legend_handles_labels()[0])
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=min(n, 5), fontsize=8, frameon=False)
 
 
 class LiveView:
@@ -132,6 +169,7 @@ class LiveView:
         self.fig, self.ax = plt.subplots(figsize=(6.4, 5.6))
         self.fig.canvas.manager.set_window_title(title) if getattr(self.fig.canvas, "manager", None) else None
         self._period = 1.0 / rate
+        self._title = title
         self._last = 0.0
         self._cbar = False
 
@@ -141,7 +179,8 @@ class LiveView:
             return
         self._last = now
         self.ax.clear()
-        plot_map(mapper.grid, mapper.predicted, mapper.corrected, ax=self.ax, colorbar=not self._cbar)
+        title = f"{self._title}: {mapper.stats.revolutions} revolutions, {mapper.stats.aligned} aligned"
+        plot_map(mapper.grid, mapper.predicted, mapper.corrected, ax=self.ax, colorbar=not self._cbar, title=title)
         self._cbar = True
         self.fig.canvas.draw_idle()
         self._plt.pause(0.001)

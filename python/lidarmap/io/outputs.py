@@ -17,7 +17,7 @@ __all__ = ["save_run"]
 
 
 def save_run(out_dir: Union[str, Path], grid, trajectories: Mapping[str, Optional[np.ndarray]], config, *,
-             title: str = "", dpi: int = 120) -> Dict[str, Path]:
+             title: str = "", dpi: int = 120, size=None) -> Dict[str, Path]:
     """Write a run's files to ``out_dir`` (created if needed); returns {file name: path}.
 
     Parameters
@@ -26,7 +26,9 @@ def save_run(out_dir: Union[str, Path], grid, trajectories: Mapping[str, Optiona
     trajectories : {name: (N, 4) [t s, x m, y m, theta rad] or None}; "predicted",
         "corrected", "optimized" and "groundtruth" are drawn on map.png.
     config : the :class:`~lidarmap.MapperConfig` the run used.
-    title : map.png's title; dpi : its resolution.
+    title : map.png's title; dpi : its resolution, dots per inch; size : its (width,
+        height) in inches, default: one cell per pixel at ``dpi`` (at most 4000 pixels a
+        side; :func:`lidarmap.plots.native_size`).
     """
     from ..accuracy.metrics import as_trajectory, write_tum
 
@@ -41,21 +43,23 @@ def save_run(out_dir: Union[str, Path], grid, trajectories: Mapping[str, Optiona
         write_tum(files[f"trajectory_{name}.tum"], traj)
     config.to_yaml(out / "config.yaml")
     files["config.yaml"] = out / "config.yaml"
-    files["map.png"] = _draw(out / "map.png", grid, checked, title, dpi)
+    files["map.png"] = _draw(out / "map.png", grid, checked, title, dpi, size)
     return files
 
 
-def _draw(path: Path, grid, trajectories, title: str, dpi: int) -> Path:
+def _draw(path: Path, grid, trajectories, title: str, dpi: int, size=None) -> Path:
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg") and not _has_display():
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots import plot_map
+    from ..plots import native_size, plot_map
 
-    fig = plot_map(grid, trajectories.get("predicted"), trajectories.get("corrected"),
-                   groundtruth=trajectories.get("groundtruth"), optimized=trajectories.get("optimized"), title=title)
+    figsize = tuple(size) if size is not None else native_size(grid, dpi=dpi)
+    fig = plt.figure(figsize=figsize, dpi=dpi)  # the axes' pixels decide how finely the map is drawn
+    plot_map(grid, trajectories.get("predicted"), trajectories.get("corrected"), ax=fig.subplots(),
+             groundtruth=trajectories.get("groundtruth"), optimized=trajectories.get("optimized"), title=title)
     fig.savefig(path, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -506,16 +506,18 @@ class Mapper:
             self.grid = grid
         return res
 
-    def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "") -> Dict[str, Path]:
+    def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "",
+             dpi: int = 120, size=None) -> Dict[str, Path]:
         """Write the map and trajectories to ``out_dir`` (:func:`lidarmap.io.outputs.save_run`).
 
         Files: map.pgm + map.yaml (ROS map_server), map.png (the thesis's style),
         trajectory_predicted.tum, trajectory_corrected.tum, trajectory_optimized.tum (after
         :meth:`close_loops`), trajectory_groundtruth.tum (when ``groundtruth``, (M, 4)
-        [t, x, y, theta], is given) and config.yaml. Returns {name: path}.
+        [t, x, y, theta], is given) and config.yaml; ``dpi`` and ``size`` (inches) of
+        map.png as in save_run. Returns {name: path}.
         """
         from ..io.outputs import save_run
 
         trajectories = {"predicted": self.predicted, "corrected": self.corrected, "optimized": self._optimized,
                         "groundtruth": groundtruth}
-        return save_run(out_dir, self.grid, trajectories, self.config, title=title)
+        return save_run(out_dir, self.grid, trajectories, self.config, title=title, dpi=dpi, size=size)
