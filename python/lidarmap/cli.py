@@ -104,11 +104,22 @@ def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
                       f"{a.matched} poses")
             except ValueError as exc:
                 print(f"ATE {name}: {exc}")
+        # A turn in place barely moves the centre: only the heading tells the two apart.
+        print(f"heading RMSE predicted: {_heading_rmse(m.predicted, run.groundtruth):.1f} deg, "
+              f"corrected: {_heading_rmse(m.corrected, run.groundtruth):.1f} deg")
     mae = _write_obstacles(run, out)
     if mae is not None:
         print((out / "obstacles.csv").read_text().rstrip())
         print(f"obstacle distance MAE: {mae:.2f} mm")
     print("wrote " + ", ".join(sorted(p.name for p in files.values()) + (["obstacles.csv"] if mae is not None else [])) + f" in {out}")
+
+
+def _heading_rmse(trajectory, truth) -> float:
+    """RMSE (deg) of a trajectory's heading against the truth interpolated at its times."""
+    import numpy as np
+
+    th = np.interp(trajectory[:, 0], truth[:, 0], np.unwrap(truth[:, 3]))
+    return float(np.degrees(np.sqrt(np.mean((np.unwrap(trajectory[:, 3]) - th) ** 2))))
 
 
 def _show(run, enabled: bool) -> None:
