@@ -479,6 +479,7 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
     consistency_weight : w of the objective ATE x (1 + w (ln(NEES/3)^2 + ln(NIS/dof)^2)); 0: ATE alone.
     progress : show a tqdm progress bar with the best ATE so far.
     """
+    t_start = time.perf_counter()  # the budget counts from here, imports included
     from scipy.optimize import minimize
     from tqdm.auto import tqdm
 
@@ -507,7 +508,6 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
 
     history: List[Evaluation] = []
     cache: Dict[tuple, float] = {}
-    t_start = time.perf_counter()
     # The bar counts the budget's seconds, so that its ETA is the time the search may still take.
     bar = tqdm(total=budget, desc="tune", unit="s", disable=not progress, leave=False,
                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}{postfix}]")
