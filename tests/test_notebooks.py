@@ -42,24 +42,34 @@ def execute(name: str, overrides: str, cwd: Path, timeout: int = 180):
     return nb, text
 
 
+def png_outputs(nb) -> int:
+    """How many outputs of the executed notebook hold a PNG image."""
+    return sum("image/png" in o.get("data", {}) for c in nb.cells for o in c.get("outputs", []))
+
+
 def test_ekf_tuning_notebook_reruns_from_its_widgets(tmp_path):
     nb, text = execute("ekf_tuning.ipynb", "TUNE_BUDGET = 5.0\nTUNE_EVALS = 8", tmp_path)
     ates = {k: float(v) for k, v in re.findall(r"(control input|observation|bug): +ATE ([0-9.]+) mm", text)}
     assert set(ates) == {"control input", "observation", "bug"}, text
     # The sliders and the check box changed the run: the published bug wrecks scenario A.
     assert ates["bug"] > 5 * max(ates["control input"], ates["observation"])
-    m = re.search(r"median rerun: (\d+) ms, of which the mapper (\d+) ms", text)
+    m = re.search(r"median rerun: (\d+) ms, of which the mapper (\d+) ms and the redraw (\d+) ms", text)
     assert m, text
     assert int(m.group(2)) < int(m.group(1)) < 10000
+    # The redraw updates artists over a cached background: a generous bound for a loaded
+    # machine (about 100 ms on two busy cores; the full figure took over a second).
+    assert int(m.group(3)) < 1000
     assert "evaluations in" in text and "ATE" in text  # the tune button's handler ran
     # The figure reached the Image widget: its PNG is in the stored widget state.
     state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
     assert any(w["model_name"] == "ImageModel" for w in state.values())
+    # The figure is also stored as PNG outputs, which a reader of the file sees without a kernel.
+    assert png_outputs(nb) >= 5
 
 
 def test_thesis_notebook_regenerates_the_figures_and_tables(tmp_path):
     out = tmp_path / "figures"
-    _, text = execute("thesis.ipynb", f"OUT = {str(out)!r}\nTUNE = False\nDURATION = 4.0", tmp_path)
+    nb, text = execute("thesis.ipynb", f"OUT = {str(out)!r}\nTUNE = False\nDURATION = 4.0", tmp_path)
     assert "forward: v = 439.8 mm/s" in text and "no 2 pi jump" in text
     for name in ("fig21_scenario_a_standing_still.png", "fig27_scenario_b_corrected.png", "table2_scenario_a.md",
                  "table3_scenario_b.csv", "configurations.md"):
@@ -75,6 +85,7 @@ def test_thesis_notebook_regenerates_the_figures_and_tables(tmp_path):
     with open(out / "configurations.csv", newline="") as fh:
         labels = [r["configuration"] for r in csv.DictReader(fh)]
     assert labels == [CONFIGURATIONS[k] for k in ("published", "fixed", "default")] * 2
+    assert png_outputs(nb) >= 8  # its figures are stored in the file
 
 
 @pytest.mark.parametrize("name", ["ekf_tuning.ipynb", "thesis.ipynb"])

@@ -187,3 +187,41 @@ class LiveView:
 
     def close(self) -> None:
         self._plt.close(self.fig)
+
+
+class PngRedraw:
+    """PNG images of a figure whose few changing artists are redrawn over a cached background
+    (blitting), for a figure updated many times, as the tuning notebook's is at every slider
+    step. The axes, ticks, labels and legends are drawn once: keep the axes' limits fixed.
+
+    ``dynamic``: the artists that change (images, lines, titles); they are left out of the
+    background and drawn on it at every :meth:`png`.
+    """
+
+    def __init__(self, fig, dynamic, dpi: float = 72.0):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        self.fig, self.dynamic = fig, list(dynamic)
+        fig.set_dpi(dpi)
+        self.canvas = FigureCanvasAgg(fig)
+        for a in self.dynamic:
+            a.set_visible(False)
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(fig.bbox)
+        for a in self.dynamic:
+            a.set_visible(True)
+
+    def png(self) -> bytes:
+        """The figure now, as PNG bytes (fast zlib level)."""
+        import io
+
+        from PIL import Image
+
+        self.canvas.restore_region(self.background)
+        renderer = self.canvas.get_renderer()
+        for a in self.dynamic:
+            a.draw(renderer)
+        buf = io.BytesIO()
+        Image.frombuffer("RGBA", self.canvas.get_width_height(), self.canvas.buffer_rgba(), "raw", "RGBA", 0, 1) \
+            .save(buf, format="png", compress_level=1)
+        return buf.getvalue()
