@@ -35,14 +35,15 @@ def native_size(grid, *, dpi: float = 120.0, max_pixels: int = 4000, min_inches:
 
 
 def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None, ax=None,
-             title: str = "", colorbar: bool = True, figsize=None):
+             title: str = "", colorbar: bool = True, figsize=None, legend: str = "below"):
     """Draw ``grid`` with trajectories ((N, 4) [t, x, y, theta] or (N, >=2) [x, y]);
     ``optimized``: the loop-closed trajectory, drawn solid orange, wide and under the others.
 
     Returns the figure. ``robot``: (x, y) of the red dot (default: the last corrected pose).
     ``figsize``: (width, height) in inches of a new figure (default 6.4 x 5.6; see
     :func:`native_size` for one cell per pixel). Space outside the grid is drawn unknown
-    (grey); the colour bar is as tall as the map; the legend sits below the map.
+    (grey); the colour bar is as tall as the map; ``legend``: "below" the map (default),
+    "inside" or "none" (see :func:`plot_trajectories`).
     """
     import matplotlib.pyplot as plt
 
@@ -62,7 +63,7 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimize
 
         cax = make_axes_locatable(ax).append_axes("right", size="4%", pad=0.08)
         fig.colorbar(im, cax=cax, label="occupancy probability")
-    plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, optimized=optimized, robot=robot)
+    plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, optimized=optimized, robot=robot, legend=legend)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")

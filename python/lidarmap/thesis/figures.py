@@ -203,10 +203,14 @@ def _figure_names(scenario: str) -> Tuple[str, str, str]:
             f"fig{n[2]}_scenario_{letter}_corrected.png")
 
 
-def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 120) -> List[Path]:
+def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 120, size=None) -> List[Path]:
     """Write the three thesis figures of the scenario and the side-by-side comparison; returns the paths.
 
-    The figures are drawn without pyplot, so this runs headless and leaves pyplot's backend alone."""
+    Each figure's title names the configuration it shows (the published program's) and what
+    to read in it: the ATE and the heading error at the end, with arrows of the trajectory's
+    and the true heading at its last pose (in scenario B, which turns in place, only the
+    heading tells the predicted from the corrected). ``size``: (width, height) in inches of
+    the single figures. Drawn without pyplot: headless, pyplot's backend left alone."""
     from matplotlib.figure import Figure
 
     from ..plots import plot_map
@@ -220,35 +224,74 @@ def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 
     gt = result.groundtruth
     start = result.sensor_start
     names = _figure_names(result.scenario)
+    where = f"the published program's configuration ({CONFIGURATIONS['published']})"
+    heading = {k: _end_heading_error(getattr(pub, k), gt) for k in ("predicted", "corrected")}
     panels = [
         (names[0], result.still.grid, None, None, None, start,
-         f"Fig. {n[0]} equivalent: scenario {letter} standing still"),
+         f"Fig. {n[0]} equivalent: scenario {letter} standing still\n{where}"),
         (names[1], pub.grid, pub.predicted, None, gt, pub.predicted[-1, 1:3] if len(pub.predicted) else start,
-         f"Fig. {n[1]} equivalent: scenario {letter}, predicted trajectory"),
+         f"Fig. {n[1]} equivalent: scenario {letter}, predicted (dead reckoning)\n{where}; "
+         f"ATE {result.ate_predicted_m['published'] * 1000:.1f} mm, heading off {heading['predicted']:.1f}° at the end"),
         (names[2], pub.grid, None, pub.corrected, gt, None,
-         f"Fig. {n[2]} equivalent: scenario {letter}, corrected trajectory"),
+         f"Fig. {n[2]} equivalent: scenario {letter}, corrected (EKF)\n{where}; "
+         f"ATE {result.ate_m['published'] * 1000:.1f} mm, heading off {heading['corrected']:.1f}° at the end"),
     ]
     paths = []
     for name, grid, pred, corr, truth, robot, title in panels:
-        fig = Figure(figsize=(6.4, 5.6))
-        plot_map(grid, pred, corr, groundtruth=truth, robot=robot, title=title, ax=fig.subplots())
+        fig = Figure(figsize=size or (6.4, 6.2))
+        ax = fig.subplots()
+        plot_map(grid, pred, corr, groundtruth=truth, robot=robot, title=title, ax=ax)
+        ax.title.set_fontsize(9)
+        traj = pred if pred is not None else corr
+        if traj is not None and len(traj):  # the heading at the end: a turn in place shows only there
+            _heading_arrows(ax, traj, gt, "k" if pred is not None else "limegreen")
         fig.savefig(out / name, dpi=dpi, bbox_inches="tight")
         paths.append(out / name)
+    paths.append(_configuration_sheet(result, out, dpi))
+    return paths
+
+
+def _end_heading_error(trajectory, truth) -> float:
+    """|heading error| at the last pose of a trajectory against the truth, degrees."""
+    if trajectory is None or not len(trajectory):
+        return float("nan")
+    th = np.interp(trajectory[-1, 0], truth[:, 0], np.unwrap(truth[:, 3]))
+    return abs(math.degrees(math.remainder(float(trajectory[-1, 3]) - th, 2 * math.pi)))
+
+
+def _heading_arrows(ax, trajectory, truth, colour: str, length: float = 0.25) -> None:
+    """Arrows of the last pose's heading: the trajectory's (``colour``) and the truth's (blue)."""
+    x, y, th = trajectory[-1, 1:4]
+    th_true = float(np.interp(trajectory[-1, 0], truth[:, 0], np.unwrap(truth[:, 3])))
+    for angle, c, label in ((th_true, "tab:blue", "true heading"), (th, colour, "its heading")):
+        ax.annotate("", xy=(x + length * math.cos(angle), y + length * math.sin(angle)), xytext=(x, y),
+                    arrowprops=dict(arrowstyle="->", color=c, lw=1.8), zorder=7)
+
+
+def _configuration_sheet(result: "ScenarioResult", out: Path, dpi: int) -> Path:
+    """Every configuration's map of the same run side by side, one legend below them all."""
+    from matplotlib.figure import Figure
+
+    from ..plots import plot_map
+
+    s = SCENARIOS[result.scenario]
     keys = list(result.mappers)
-    fig = Figure(figsize=(4.0 * len(keys), 3.6), layout="constrained")
+    fig = Figure(figsize=(4.2 * len(keys), 4.6), layout="constrained")
     axes = fig.subplots(1, len(keys), squeeze=False)
     for ax, key in zip(axes[0], keys):
         m = result.mappers[key]
-        plot_map(m.grid, m.predicted, m.corrected, groundtruth=gt, ax=ax, colorbar=False,
-                 title=f"{CONFIGURATIONS[key]}\nATE {result.ate_m[key] * 1000:.1f} mm")
+        plot_map(m.grid, m.predicted, m.corrected, groundtruth=result.groundtruth, ax=ax, colorbar=False,
+                 title=f"{CONFIGURATIONS[key]}\nATE corrected {result.ate_m[key] * 1000:.1f} mm, "
+                       f"predicted {result.ate_predicted_m[key] * 1000:.1f} mm", legend="none")
         ax.title.set_fontsize(9)
         ax.set_xlim(*s["view"][0])
         ax.set_ylim(*s["view"][1])
-    fig.suptitle(f"Scenario {letter} (seed {result.seed}): the same run, mapped by each configuration")
-    name = f"scenario_{s['letter']}_configurations.png"
-    fig.savefig(out / name, dpi=dpi)
-    paths.append(out / name)
-    return paths
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9, frameon=False)
+    fig.suptitle(f"Scenario {s['letter'].upper()} (seed {result.seed}): the same run, mapped by each configuration")
+    name = out / f"scenario_{s['letter']}_configurations.png"
+    fig.savefig(name, dpi=dpi)
+    return name
 
 
 def plot_consistency(mapper: Mapper, groundtruth=None, *, axes=None, confidence: float = 0.95):
@@ -343,14 +386,19 @@ def write_tables(results: Sequence[ScenarioResult], out_dir: Union[str, Path]) -
         header, rows = table_rows(r)
         stem = f"table{s['table']}_scenario_{s['letter']}"
         _write_csv(out / f"{stem}.csv", header, rows)
-        labels = ["obstacle", "measured by hand (mm)", "thesis map (mm)", "thesis error (mm)",
-                  "lidarmap standing still (mm)", "error (mm)"]
-        for k in r.after_m:
-            labels += [f"after the run, {CONFIGURATIONS[k]} (mm)", "error (mm)"]
+        # Two tables of at most 6 columns (the CSV keeps every column): the standing-still map
+        # beside the thesis's, then each configuration's error after the run.
+        still_labels = ["obstacle", "measured by hand (mm)", "thesis map (mm)", "thesis error (mm)",
+                        "lidarmap standing still (mm)", "error (mm)"]
+        after_labels = ["obstacle", "measured by hand (mm)"] + [f"{CONFIGURATIONS[k]}: error (mm)" for k in r.after_m]
+        after_rows = [row[:2] + row[7::2] for row in rows]
         title = (f"Table {s['table']} - scenario {s['letter'].upper()} (seed {r.seed}): distance from the sensor at the "
-                 f"start to the middle of each board. The standing-still map is the thesis program's over the "
-                 f"revolutions before the robot moves; the others are each configuration's map after the run.\n\n")
-        (out / f"{stem}.md").write_text(title + _markdown(labels, rows), encoding="utf-8")
+                 f"start to the middle of each board.\n\n**Standing still**: the thesis program's map over the "
+                 f"revolutions before the robot moves.\n\n")
+        after = ("\n**After the run**: the error of each configuration's map after the whole run (its distance in "
+                 f"{stem}.csv).\n\n")
+        (out / f"{stem}.md").write_text(title + _markdown(still_labels, [row[:6] for row in rows]) + after
+                                        + _markdown(after_labels, after_rows), encoding="utf-8")
         paths += [out / f"{stem}.csv", out / f"{stem}.md"]
     header = ["scenario", "configuration", "Q", "R", "gyro_variance", "observation", "ate_corrected_m",
               "ate_predicted_m", "mae_after_run_mm"]
@@ -383,7 +431,7 @@ def _diag(values) -> str:
 
 def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional[float] = None,
                  tuned: Optional[MapperConfig] = None, tune: bool = True, tune_budget: float = 30.0,
-                 tune_evals: int = 60, dpi: int = 120, progress: bool = False) -> Dict[str, object]:
+                 tune_evals: int = 60, dpi: int = 120, size=None, progress: bool = False) -> Dict[str, object]:
     """Write every figure and table to ``out_dir`` (headless); returns {"files": [paths],
     "results": [ScenarioResult A, B]}.
 
@@ -391,14 +439,14 @@ def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional
     seconds of each scenario. ``tuned`` : a tuned configuration to show; otherwise, with
     ``tune``, one is searched per scenario on the three seeds after ``seed`` (``tune_budget``
     s and ``tune_evals`` evaluations at most each); ``tune=False`` leaves it out.
-    ``dpi`` : of the PNG files.
+    ``dpi`` : of the PNG files; ``size`` : (width, height) in inches of the single figures.
     """
     seeds = [s for s in range(int(seed) + 1, int(seed) + 4)] if tune else []
     results = [reproduce(name, seed, duration=duration, tuned=tuned, tune_seeds=seeds, tune_budget=tune_budget,
                          tune_evals=tune_evals, progress=progress) for name in SCENARIOS]
     files: List[Path] = []
     for r in results:
-        files += write_figures(r, out_dir, dpi=dpi)
+        files += write_figures(r, out_dir, dpi=dpi, size=size)
     files += write_tables(results, out_dir)
     return {"files": files, "results": results}
 
@@ -407,7 +455,7 @@ def figures_command(args) -> int:
     """Handler of ``lidarmap figures``; returns the exit status."""
     tuned = MapperConfig.from_yaml(args.tuned) if args.tuned else None
     res = make_figures(args.out, seed=args.seed, duration=args.duration, tuned=tuned, tune=not args.no_tune,
-                       tune_budget=args.tune_budget, tune_evals=args.tune_evals, dpi=args.dpi,
+                       tune_budget=args.tune_budget, tune_evals=args.tune_evals, dpi=args.dpi, size=args.size,
                        progress=not args.no_progress)
     for r in res["results"]:
         still = obstacle_table(r.true_m, r.still_m)
@@ -440,7 +488,9 @@ def _figures_arguments(p) -> None:
     p.add_argument("--no-tune", action="store_true", help="leave the tuned configuration out")
     p.add_argument("--tune-budget", type=float, default=30.0, help="tuning time per scenario, s (default: %(default)s)")
     p.add_argument("--tune-evals", type=int, default=60, help="tuning evaluations per scenario (default: %(default)s)")
-    p.add_argument("--dpi", type=int, default=120, help="resolution of the PNG files (default: %(default)s)")
+    from ..cli import add_image_options
+
+    add_image_options(p)  # --size WxH of the single figures, --dpi of every PNG
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=figures_command)
 
