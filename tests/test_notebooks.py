@@ -64,7 +64,14 @@ def test_ekf_tuning_notebook_reruns_from_its_widgets(tmp_path):
     state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
     assert any(w["model_name"] == "ImageModel" for w in state.values())
     # The figure is also stored as PNG outputs, which a reader of the file sees without a kernel.
-    assert png_outputs(nb) >= 5
+    assert png_outputs(nb) >= 6
+    # On the office loop the filter beats dead reckoning and both extremes of trust.
+    office = {k: (float(c), float(p)) for k, c, p in re.findall(
+        r"office, ([a-z ()]+?): ATE corrected ([0-9.]+) mm, predicted \(dead reckoning\) ([0-9.]+) mm", text)}
+    assert len(office) == 3, text
+    best = office["default (noise from the error model)"]
+    assert best[0] < 0.5 * best[1]
+    assert best[0] < min(office["trusting the control input"][0], office["trusting the observation"][0])
 
 
 def test_thesis_notebook_regenerates_the_figures_and_tables(tmp_path):
