@@ -48,6 +48,32 @@ def _add_mapping_options(p: argparse.ArgumentParser, out_default: str) -> None:
                         "covariance in the Rerun viewer (extra 'viewer')")
     p.add_argument("--save-rrd", metavar="FILE", help="with --viewer rerun: write a .rrd file (`rerun FILE` opens it) "
                                                       "instead of spawning the viewer")
+    add_image_options(p)
+
+
+def _figure_size(text: str):
+    """argparse type of ``--size``: WxH in inches, e.g. 12x9."""
+    parts = str(text).lower().split("x")
+    try:
+        w, h = (float(v) for v in parts)
+    except ValueError:
+        w = h = float("nan")
+    if len(parts) != 2 or not (0 < w <= 200 and 0 < h <= 200):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in inches, each in (0, 200], such as 12x9, got {text!r}")
+    return (w, h)
+
+
+def _dpi(text: str) -> int:
+    if not text.strip().isdigit() or not 10 <= int(text) <= 1200:
+        raise argparse.ArgumentTypeError(f"expected a whole number of dots per inch in [10, 1200], got {text!r}")
+    return int(text)
+
+
+def add_image_options(p: argparse.ArgumentParser) -> None:
+    """``--size WxH`` (inches) and ``--dpi N`` of the PNG figures a command writes."""
+    p.add_argument("--size", type=_figure_size, metavar="WxH",
+                   help="size of map.png in inches, e.g. 12x9 (default: one map cell per pixel, at most 4000 pixels)")
+    p.add_argument("--dpi", type=_dpi, default=120, help="resolution of the PNG figures, dots per inch (default: %(default)s)")
 
 
 def _write_obstacles(run, out: Path) -> Optional[float]:
@@ -66,10 +92,11 @@ def _write_obstacles(run, out: Path) -> Optional[float]:
     return table.mae_mm
 
 
-def _finish(run, out: Path, title: str, t0: float) -> None:
+def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
     from .accuracy.metrics import trajectory_ate
 
-    files = run.mapper.save(out, groundtruth=run.groundtruth, title=title)
+    files = run.mapper.save(out, groundtruth=run.groundtruth, title=title, dpi=getattr(args, "dpi", 120),
+                            size=getattr(args, "size", None))
     m = run.mapper
     print(f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
           f"wall {time.perf_counter() - t0:.2f} s")
@@ -85,11 +112,22 @@ def _finish(run, out: Path, title: str, t0: float) -> None:
                       f"{a.matched} poses")
             except ValueError as exc:
                 print(f"ATE {name}: {exc}")
+        # A turn in place barely moves the centre: only the heading tells the two apart.
+        print(f"heading RMSE predicted: {_heading_rmse(m.predicted, run.groundtruth):.1f} deg, "
+              f"corrected: {_heading_rmse(m.corrected, run.groundtruth):.1f} deg")
     mae = _write_obstacles(run, out)
     if mae is not None:
         print((out / "obstacles.csv").read_text().rstrip())
         print(f"obstacle distance MAE: {mae:.2f} mm")
     print("wrote " + ", ".join(sorted(p.name for p in files.values()) + (["obstacles.csv"] if mae is not None else [])) + f" in {out}")
+
+
+def _heading_rmse(trajectory, truth) -> float:
+    """RMSE (deg) of a trajectory's heading against the truth interpolated at its times."""
+    import numpy as np
+
+    th = np.interp(trajectory[:, 0], truth[:, 0], np.unwrap(truth[:, 3]))
+    return float(np.degrees(np.sqrt(np.mean((np.unwrap(trajectory[:, 3]) - th) ** 2))))
 
 
 def _check_viewer(args) -> None:
@@ -127,7 +165,7 @@ def cmd_demo(args) -> int:
     t0 = time.perf_counter()
     run = run_scenario(args.scenario, config=_config(args), seed=args.seed, progress=True)
     out = Path(args.out)
-    _finish(run, out, f"{args.scenario} ({run.mapper.config.preset_name} preset)", t0)
+    _finish(run, out, f"{args.scenario} ({run.mapper.config.preset_name} preset)", t0, args)
     _show(run, not args.no_window, args)
     return 0
 
@@ -192,7 +230,7 @@ def cmd_replay(args) -> int:
     if run.mapper.loop_result is not None:
         lr = run.mapper.loop_result
         print(f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total")
-    _finish(run, Path(args.out), Path(args.log).name, t0)
+    _finish(run, Path(args.out), Path(args.log).name, t0, args)
     _show(run, not args.no_window, args)
     return 0
 
@@ -209,10 +247,19 @@ def cmd_eval(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line, ``lidarmap CMD: error: ...`` (the usage
+    stays with ``--help``); the subcommands' parsers are of this class too."""
+
+    def error(self, message: str):  # type: ignore[override]
+        text = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    ap = argparse.ArgumentParser(prog="lidarmap", description="Map a static environment from a low-cost 2D LiDAR robot.")
+    ap = _Parser(prog="lidarmap", description="Map a static environment from a low-cost 2D LiDAR robot.")
     ap.add_argument("--version", action="version", version=f"lidarmap {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

@@ -54,7 +54,7 @@ from .assembly import RevolutionAssembler, deskew
 from ._rows import Rows
 from .keyframes import KeyframeScans
 from .matching import LOST_AFTER, LocalMap, ScanMatcher
-from .motion import CONSTANT_VELOCITY_NOISE, MotionInput, increment_sigmas
+from .motion import CONSTANT_VELOCITY_NOISE, MotionInput, increment_sigmas, odometry_sigmas
 from .policy import FilterPolicy
 
 __all__ = ["Mapper", "MapperStats"]
@@ -158,6 +158,7 @@ class Mapper:
         self._previous_points: Optional[np.ndarray] = None  # scan to scan
         self._t_acc = np.eye(3)  # the thesis's accumulated scan-to-scan transform (eq. 28)
         self._last_log_odometry: Optional[np.ndarray] = None
+        self._wheel_odometry = False  # predicting with odometry_noise (the robot's own wheels)
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
         # Loop closure (config.loop.enabled): the keyframes' scans and merged views, to
@@ -351,7 +352,8 @@ class Mapper:
             if not m.ok:
                 self._refused(m.why)
             if self._trust(m.result.iterations, m.ok):
-                self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered)
+                gate = self._wheel_odometry and self._failures < LOST_AFTER
+                self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered, gate=gate)
                 self.stats.gyro_updates = self.policy.gyro_updates
                 trusted = True
         pose = self.ekf.x
@@ -390,7 +392,14 @@ class Mapper:
 
     # ------------------------------------------------------------------ prediction
     def _predict(self, v: float, w: float, dt: float) -> None:
-        self.ekf.predict(v, w, dt)
+        rates = self.config.ekf.odometry_noise
+        if rates is None:
+            self.ekf.predict(v, w, dt)  # Q dt
+        else:  # noise that grows with the motion (motion.odometry_sigmas)
+            self._wheel_odometry = True
+            delta = np.asarray(_core.unicycle_motion(np.zeros(3), v, w, dt))
+            self._predict_increment(delta, 0.0, odometry_sigmas(delta, rates, self.config.robot.track))
+            self.stats.predictions -= 1  # counted once, below
         self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, v, w, dt))
         self.stats.predictions += 1
 
@@ -502,16 +511,18 @@ class Mapper:
             self.grid = grid
         return res
 
-    def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "") -> Dict[str, Path]:
+    def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "",
+             dpi: int = 120, size=None) -> Dict[str, Path]:
         """Write the map and trajectories to ``out_dir`` (:func:`lidarmap.io.outputs.save_run`).
 
         Files: map.pgm + map.yaml (ROS map_server), map.png (the thesis's style),
         trajectory_predicted.tum, trajectory_corrected.tum, trajectory_optimized.tum (after
         :meth:`close_loops`), trajectory_groundtruth.tum (when ``groundtruth``, (M, 4)
-        [t, x, y, theta], is given) and config.yaml. Returns {name: path}.
+        [t, x, y, theta], is given) and config.yaml; ``dpi`` and ``size`` (inches) of
+        map.png as in save_run. Returns {name: path}.
         """
         from ..io.outputs import save_run
 
         trajectories = {"predicted": self.predicted, "corrected": self.corrected, "optimized": self._optimized,
                         "groundtruth": groundtruth}
-        return save_run(out_dir, self.grid, trajectories, self.config, title=title)
+        return save_run(out_dir, self.grid, trajectories, self.config, title=title, dpi=dpi, size=size)

@@ -53,6 +53,7 @@ from ..accuracy.metrics import obstacle_table
 from ..mapping.mapper import Mapper
 from ..accuracy.obstacles import map_obstacle_distances
 from ..io.recording import VELOCITY_COMMAND, Recording
+from .drawing import plot_consistency, write_figures  # noqa: F401  (part of this module's API)
 
 __all__ = [
     "CONFIGURATIONS",
@@ -194,102 +195,13 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
     )
 
 
-# ------------------------------------------------------------------ figures
+# ------------------------------------------------------------------ figures (drawn in .drawing)
 
 def _figure_names(scenario: str) -> Tuple[str, str, str]:
     s = SCENARIOS[scenario]
     n, letter = s["figures"], s["letter"]
     return (f"fig{n[0]}_scenario_{letter}_standing_still.png", f"fig{n[1]}_scenario_{letter}_predicted.png",
             f"fig{n[2]}_scenario_{letter}_corrected.png")
-
-
-def write_figures(result: ScenarioResult, out_dir: Union[str, Path], dpi: int = 120) -> List[Path]:
-    """Write the three thesis figures of the scenario and the side-by-side comparison; returns the paths.
-
-    The figures are drawn without pyplot, so this runs headless and leaves pyplot's backend alone."""
-    from matplotlib.figure import Figure
-
-    from ..plots import plot_map
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    s = SCENARIOS[result.scenario]
-    letter = s["letter"].upper()
-    n = s["figures"]
-    pub = result.mappers["published"]
-    gt = result.groundtruth
-    start = result.sensor_start
-    names = _figure_names(result.scenario)
-    panels = [
-        (names[0], result.still.grid, None, None, None, start,
-         f"Fig. {n[0]} equivalent: scenario {letter} standing still"),
-        (names[1], pub.grid, pub.predicted, None, gt, pub.predicted[-1, 1:3] if len(pub.predicted) else start,
-         f"Fig. {n[1]} equivalent: scenario {letter}, predicted trajectory"),
-        (names[2], pub.grid, None, pub.corrected, gt, None,
-         f"Fig. {n[2]} equivalent: scenario {letter}, corrected trajectory"),
-    ]
-    paths = []
-    for name, grid, pred, corr, truth, robot, title in panels:
-        fig = Figure(figsize=(6.4, 5.6))
-        plot_map(grid, pred, corr, groundtruth=truth, robot=robot, title=title, ax=fig.subplots())
-        fig.savefig(out / name, dpi=dpi, bbox_inches="tight")
-        paths.append(out / name)
-    keys = list(result.mappers)
-    fig = Figure(figsize=(4.0 * len(keys), 3.6), layout="constrained")
-    axes = fig.subplots(1, len(keys), squeeze=False)
-    for ax, key in zip(axes[0], keys):
-        m = result.mappers[key]
-        plot_map(m.grid, m.predicted, m.corrected, groundtruth=gt, ax=ax, colorbar=False,
-                 title=f"{CONFIGURATIONS[key]}\nATE {result.ate_m[key] * 1000:.1f} mm")
-        ax.title.set_fontsize(9)
-        ax.set_xlim(*s["view"][0])
-        ax.set_ylim(*s["view"][1])
-    fig.suptitle(f"Scenario {letter} (seed {result.seed}): the same run, mapped by each configuration")
-    name = f"scenario_{s['letter']}_configurations.png"
-    fig.savefig(out / name, dpi=dpi)
-    paths.append(out / name)
-    return paths
-
-
-def plot_consistency(mapper: Mapper, groundtruth=None, *, axes=None, confidence: float = 0.95):
-    """Plot the filter's NEES (needs ``groundtruth``, (N, 4)) and NIS over time with their
-    two-sided chi-square ``confidence`` bands (dof 3 for NEES and pose updates, 1 for gyro
-    updates). Returns the figure."""
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-    from scipy.stats import chi2
-
-    from .tuning import nees
-
-    if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
-    fig = axes[0].figure
-    lo, hi = (1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0
-    ax = axes[0]
-    if groundtruth is not None:
-        ne = nees(mapper, groundtruth)
-        ax.semilogy(ne[:, 0], ne[:, 1], ".", ms=3, color="tab:blue", label="NEES")
-        for q in (lo, hi):
-            ax.axhline(chi2.ppf(q, 3), color="k", ls=":", lw=1)
-        ax.axhline(3.0, color="k", lw=0.8, label="dof 3")
-        ax.set_title(f"NEES (mean {ne[:, 1].mean():.2f}, consistent: 3)" if len(ne) else "NEES")
-    ax.set_xlabel("t (s)")
-    ax.legend(fontsize=8)
-    ax = axes[1]
-    nis = mapper.nis
-    for dof, colour in ((3, "tab:green"), (1, "tab:orange")):
-        sel = nis[:, 2] == dof
-        if sel.any():
-            ax.semilogy(nis[sel, 0], nis[sel, 1], ".", ms=3, color=colour,
-                        label=f"NIS, {'pose' if dof == 3 else 'gyro'} (dof {dof}, mean {nis[sel, 1].mean():.2f})")
-            ax.axhline(chi2.ppf(hi, dof), color=colour, ls=":", lw=1)
-    ax.set_title("NIS with the upper chi-square bound")
-    ax.set_xlabel("t (s)")
-    ax.legend(fontsize=8)
-    for ax in axes:  # plain tick labels: log-scale mathtext labels cost most of a redraw
-        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        ax.yaxis.set_minor_formatter(NullFormatter())
-    return fig
 
 
 # ------------------------------------------------------------------ tables
@@ -343,14 +255,19 @@ def write_tables(results: Sequence[ScenarioResult], out_dir: Union[str, Path]) -
         header, rows = table_rows(r)
         stem = f"table{s['table']}_scenario_{s['letter']}"
         _write_csv(out / f"{stem}.csv", header, rows)
-        labels = ["obstacle", "measured by hand (mm)", "thesis map (mm)", "thesis error (mm)",
-                  "lidarmap standing still (mm)", "error (mm)"]
-        for k in r.after_m:
-            labels += [f"after the run, {CONFIGURATIONS[k]} (mm)", "error (mm)"]
+        # Two tables of at most 6 columns (the CSV keeps every column): the standing-still map
+        # beside the thesis's, then each configuration's error after the run.
+        still_labels = ["obstacle", "measured by hand (mm)", "thesis map (mm)", "thesis error (mm)",
+                        "lidarmap standing still (mm)", "error (mm)"]
+        after_labels = ["obstacle", "measured by hand (mm)"] + [f"{CONFIGURATIONS[k]}: error (mm)" for k in r.after_m]
+        after_rows = [row[:2] + row[7::2] for row in rows]
         title = (f"Table {s['table']} - scenario {s['letter'].upper()} (seed {r.seed}): distance from the sensor at the "
-                 f"start to the middle of each board. The standing-still map is the thesis program's over the "
-                 f"revolutions before the robot moves; the others are each configuration's map after the run.\n\n")
-        (out / f"{stem}.md").write_text(title + _markdown(labels, rows), encoding="utf-8")
+                 f"start to the middle of each board.\n\n**Standing still**: the thesis program's map over the "
+                 f"revolutions before the robot moves.\n\n")
+        after = ("\n**After the run**: the error of each configuration's map after the whole run (its distance in "
+                 f"{stem}.csv).\n\n")
+        (out / f"{stem}.md").write_text(title + _markdown(still_labels, [row[:6] for row in rows]) + after
+                                        + _markdown(after_labels, after_rows), encoding="utf-8")
         paths += [out / f"{stem}.csv", out / f"{stem}.md"]
     header = ["scenario", "configuration", "Q", "R", "gyro_variance", "observation", "ate_corrected_m",
               "ate_predicted_m", "mae_after_run_mm"]
@@ -383,7 +300,7 @@ def _diag(values) -> str:
 
 def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional[float] = None,
                  tuned: Optional[MapperConfig] = None, tune: bool = True, tune_budget: float = 30.0,
-                 tune_evals: int = 60, dpi: int = 120, progress: bool = False) -> Dict[str, object]:
+                 tune_evals: int = 60, dpi: int = 120, size=None, progress: bool = False) -> Dict[str, object]:
     """Write every figure and table to ``out_dir`` (headless); returns {"files": [paths],
     "results": [ScenarioResult A, B]}.
 
@@ -391,14 +308,14 @@ def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional
     seconds of each scenario. ``tuned`` : a tuned configuration to show; otherwise, with
     ``tune``, one is searched per scenario on the three seeds after ``seed`` (``tune_budget``
     s and ``tune_evals`` evaluations at most each); ``tune=False`` leaves it out.
-    ``dpi`` : of the PNG files.
+    ``dpi`` : of the PNG files; ``size`` : (width, height) in inches of the single figures.
     """
     seeds = [s for s in range(int(seed) + 1, int(seed) + 4)] if tune else []
     results = [reproduce(name, seed, duration=duration, tuned=tuned, tune_seeds=seeds, tune_budget=tune_budget,
                          tune_evals=tune_evals, progress=progress) for name in SCENARIOS]
     files: List[Path] = []
     for r in results:
-        files += write_figures(r, out_dir, dpi=dpi)
+        files += write_figures(r, out_dir, dpi=dpi, size=size)
     files += write_tables(results, out_dir)
     return {"files": files, "results": results}
 
@@ -407,7 +324,7 @@ def figures_command(args) -> int:
     """Handler of ``lidarmap figures``; returns the exit status."""
     tuned = MapperConfig.from_yaml(args.tuned) if args.tuned else None
     res = make_figures(args.out, seed=args.seed, duration=args.duration, tuned=tuned, tune=not args.no_tune,
-                       tune_budget=args.tune_budget, tune_evals=args.tune_evals, dpi=args.dpi,
+                       tune_budget=args.tune_budget, tune_evals=args.tune_evals, dpi=args.dpi, size=args.size,
                        progress=not args.no_progress)
     for r in res["results"]:
         still = obstacle_table(r.true_m, r.still_m)
@@ -440,7 +357,9 @@ def _figures_arguments(p) -> None:
     p.add_argument("--no-tune", action="store_true", help="leave the tuned configuration out")
     p.add_argument("--tune-budget", type=float, default=30.0, help="tuning time per scenario, s (default: %(default)s)")
     p.add_argument("--tune-evals", type=int, default=60, help="tuning evaluations per scenario (default: %(default)s)")
-    p.add_argument("--dpi", type=int, default=120, help="resolution of the PNG files (default: %(default)s)")
+    from ..cli import add_image_options
+
+    add_image_options(p)  # --size WxH of the single figures, --dpi of every PNG
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=figures_command)
 
