@@ -42,5 +42,8 @@ def test_the_standalone_reader_in_the_format_document_reads_our_logs(tmp_path, s
     header, streams = namespace["read_lmlog"](path)
     assert header["meta"]["scenario"] == "thesis-a"
     for name, stream in run.streams().items():
+        if not len(stream):  # a stream without rows has no DATA chunk (a simulated run's "received")
+            assert name not in streams
+            continue
         for col, arr in stream.columns().items():
             np.testing.assert_array_equal(streams[name][col], arr)

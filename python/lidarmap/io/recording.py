@@ -13,12 +13,18 @@ gyro      :class:`GyroReadings`  t, rate, yaw (one row per gyro reading)
 encoders  :class:`EncoderTicks`  t, left, right (cumulative wheel encoder pulses)
 commands  :class:`Commands`      t, code, v, omega (motion commands as they were given)
 truth     :class:`GroundTruth`   t, x, y, theta, v, omega, wheel_left, wheel_right
+received  :class:`Received`      t, lidar, gyro, encoders, commands (the chunks a live link
+                                 delivered: when, and how many rows of each stream)
+
+A live run is fed to the mapper chunk by chunk as the link delivers it; a recording of it
+keeps those chunks in ``received``, and :meth:`Recording.chunks` gives them back, so that
+a replay feeds the mapper exactly what the live run fed it.
 """
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Dict, Iterable, NamedTuple, Tuple, Type, TypeVar
+from typing import Any, ClassVar, Dict, Iterable, List, NamedTuple, Tuple, Type, TypeVar
 
 import numpy as np
 
@@ -29,6 +35,7 @@ __all__ = [
     "GroundTruth",
     "GyroReadings",
     "LidarSamples",
+    "Received",
     "Recording",
     "STREAMS",
     "VELOCITY_COMMAND",
@@ -217,9 +224,34 @@ class GroundTruth(_Stream):
         return np.column_stack([self.t, self.x, self.y, self.theta])
 
 
+@dataclass(frozen=True, eq=False)
+class Received(_Stream):
+    """The chunks a live source delivered, one row each, in order: when the chunk was handed
+    on (the link's clock: s of the host's monotonic clock since the link started -- not the
+    robot's clock of the other streams) and how many rows of each stream it held. The rows of
+    a stream are the concatenation of its chunks, so the counts cut them back into chunks."""
+
+    NAME: ClassVar[str] = "received"
+    COLUMNS: ClassVar[Tuple[Column, ...]] = (
+        Column("t", "<f8", "s", "when the chunk was handed on, link clock (host)"),
+        Column("lidar", "<i8", "1", "lidar rows in the chunk"),
+        Column("gyro", "<i8", "1", "gyro rows in the chunk"),
+        Column("encoders", "<i8", "1", "encoder rows in the chunk"),
+        Column("commands", "<i8", "1", "command rows in the chunk"),
+    )
+    t: np.ndarray
+    lidar: np.ndarray
+    gyro: np.ndarray
+    encoders: np.ndarray
+    commands: np.ndarray
+
+    #: The streams whose rows the chunks count.
+    COUNTED: ClassVar[Tuple[str, ...]] = ("lidar", "gyro", "encoders", "commands")
+
+
 #: The known streams by name, in the order a recording holds them.
 STREAMS: Dict[str, Type[_Stream]] = {
-    cls.NAME: cls for cls in (LidarSamples, GyroReadings, EncoderTicks, Commands, GroundTruth)
+    cls.NAME: cls for cls in (LidarSamples, GyroReadings, EncoderTicks, Commands, GroundTruth, Received)
 }
 
 
@@ -236,6 +268,7 @@ class Recording:
     encoders: EncoderTicks = field(default_factory=EncoderTicks.empty)
     commands: Commands = field(default_factory=Commands.empty)
     truth: GroundTruth = field(default_factory=GroundTruth.empty)
+    received: Received = field(default_factory=Received.empty)
     meta: Dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -257,13 +290,36 @@ class Recording:
         return cls(meta=meta, **kw)
 
     def between(self, t0: float, t1: float) -> "Recording":
-        """Every stream cut to t0 <= t < t1 (s)."""
-        return dataclasses.replace(self, **{n: s.between(t0, t1) for n, s in self.streams().items()})
+        """Every stream cut to t0 <= t < t1 (s, the robot's clock); ``received`` is left
+        empty (its chunks do not survive the cut, and its times are the host's)."""
+        cut = {n: s.between(t0, t1) for n, s in self.streams().items() if n != Received.NAME}
+        return dataclasses.replace(self, received=Received.empty(), **cut)
+
+    def chunks(self) -> List["Recording"]:
+        """The chunks the live source delivered (by :attr:`received`), in order, each a
+        Recording without ``truth`` and ``received`` -- what the live run fed the mapper.
+        Raises ValueError when the counts do not add up to the streams' rows (a log that
+        lost rows); callers then cut by time instead."""
+        rec = self.received
+        for name in Received.COUNTED:
+            counts = getattr(rec, name)
+            if (counts < 0).any() or int(counts.sum()) != len(getattr(self, name)):
+                raise ValueError(f"the received chunks count {int(counts.sum())} {name} rows, the recording "
+                                 f"holds {len(getattr(self, name))}")
+        edges = {n: np.concatenate([[0], np.cumsum(getattr(rec, n))]) for n in Received.COUNTED}
+        return [Recording(**{n: _rows(getattr(self, n), int(edges[n][k]), int(edges[n][k + 1]))
+                             for n in Received.COUNTED}) for k in range(len(rec))]
+
+    @property
+    def start_time(self) -> float:
+        """The earliest time of the robot-clock streams, s (0 when empty)."""
+        ts = [s.t[0] for n, s in self.streams().items() if len(s) and n != Received.NAME]  # type: ignore[attr-defined]
+        return float(min(ts)) if ts else 0.0
 
     @property
     def duration(self) -> float:
-        """Time spanned by all streams, s (0 when empty)."""
-        ts = [s.t for s in self.streams().values() if len(s)]  # type: ignore[attr-defined]
+        """Time spanned by all streams but ``received``, s (0 when empty)."""
+        ts = [s.t for n, s in self.streams().items() if len(s) and n != Received.NAME]  # type: ignore[attr-defined]
         if not ts:
             return 0.0
         return float(max(t[-1] for t in ts) - min(t[0] for t in ts))
@@ -278,3 +334,10 @@ class Recording:
     def __repr__(self) -> str:
         counts = ", ".join(f"{n}={len(s)}" for n, s in self.streams().items())
         return f"Recording({counts}, duration={self.duration:.3f} s)"
+
+
+def _rows(stream: T, a: int, b: int) -> T:
+    """Rows a to b of a stream (the whole stream object when that is all of it)."""
+    if a == 0 and b == len(stream):
+        return stream
+    return type(stream)(**{k: v[a:b] for k, v in stream.columns().items()})

@@ -9,7 +9,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 import numpy as np
 
 from ..io.lmlog import LogWriter
-from ..io.recording import Commands, EncoderTicks, GyroReadings, LidarSamples, Recording
+from ..io.recording import Commands, EncoderTicks, GyroReadings, LidarSamples, Received, Recording
 
 PUBLISH_INTERVAL = 0.1     # s between moves of decoded data to poll() and the log
 LOG_FLUSH_INTERVAL = 0.5   # s; with the publish interval, data is on disk within 0.6 s
@@ -43,7 +43,9 @@ class Outbox:
     """Published chunks for ``poll()``, each also appended to the log (so the log holds
     exactly what ``poll()`` returns, in the same order)."""
 
-    def __init__(self, record: Union[None, str, Path], meta: Dict[str, Any], overwrite: bool):
+    def __init__(self, record: Union[None, str, Path], meta: Dict[str, Any], overwrite: bool,
+                 clock: Callable[[], float] = time.monotonic):
+        self.clock = clock  # the link's clock, s: the time each chunk is stamped as received
         self.lock = threading.RLock()
         self.ready = threading.Condition(self.lock)
         self.pending = Streams()
@@ -58,6 +60,8 @@ class Outbox:
             streams["commands"] = commands
         if not streams:
             return
+        counts = {n: [len(streams[n]) if n in streams else 0] for n in Received.COUNTED}
+        streams["received"] = Received(t=[self.clock()], **counts)  # a replay cuts the same chunks
         chunk = Recording(**streams)
         if self._log is not None:
             self._log.write(chunk)

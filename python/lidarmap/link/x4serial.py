@@ -60,7 +60,7 @@ class X4Serial:
         self.meta: Dict[str, Any] = {"source": "lidarmap.link.x4serial", "port": str(port), "baudrate": baudrate,
                                      "time_base": "arrival, s of the host's monotonic clock since the port opened",
                                      **dict(meta or {})}
-        self._box = Outbox(record, self.meta, overwrite)
+        self._box = Outbox(record, self.meta, overwrite, clock=lambda: time.monotonic() - self._t0)
         self._decoder = X4Decoder()
         self._t0 = time.monotonic()
         self._last_t = -np.inf

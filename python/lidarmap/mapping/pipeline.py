@@ -17,7 +17,7 @@ from ..config import MapperConfig
 from .mapper import Mapper
 from ..io.recording import Recording
 
-__all__ = ["MappingRun", "is_lidarmap_log", "replay", "run_scenario", "adapt_to_sensor"]
+__all__ = ["MappingRun", "adapt_to_sensor", "feed_chunk", "feed_recording", "is_lidarmap_log", "replay", "run_scenario"]
 
 
 @dataclass
@@ -51,19 +51,44 @@ def _truth_of(rec: Recording) -> Optional[np.ndarray]:
     return rec.truth.trajectory
 
 
+def feed_chunk(mapper: Mapper, chunk: Recording) -> int:
+    """Feed one chunk as a live source delivered it: each of the chunks its ``received``
+    rows name (:meth:`Recording.chunks`) in turn, or the chunk whole when it has none.
+    Live mapping and the replay of its recording both go through here, so both feed the
+    mapper the same rows in the same pieces. Returns the revolutions processed."""
+    if not len(chunk.received):
+        return mapper.feed(chunk)
+    return sum(mapper.feed(part) for part in chunk.chunks())
+
+
 def feed_recording(mapper: Mapper, rec: Recording, *, chunk: float = 1.0, progress: bool = False) -> None:
-    """Feed ``rec`` to ``mapper`` in chunks of ``chunk`` seconds (as a live link would)."""
-    t_end = rec.duration
-    edges = np.arange(0.0, t_end + chunk, chunk)
+    """Feed ``rec`` to ``mapper`` as a live link would: a recording of a live run in the
+    chunks the link delivered (its ``received`` rows), any other in pieces of ``chunk``
+    seconds of its own clock from its first time on. Then :meth:`Mapper.finish`."""
+    import warnings
+
+    parts = None
+    if len(rec.received):
+        try:
+            parts = rec.chunks()
+        except ValueError as exc:  # a salvaged log lost rows: the chunks cannot be cut again
+            warnings.warn(f"the log's received chunks cannot be used ({exc}): fed in {chunk:g} s pieces",
+                          RuntimeWarning, stacklevel=2)
+    if parts is None:
+        t0, t_end = rec.start_time, rec.start_time + rec.duration
+        edges = t0 + np.arange(0.0, t_end - t0 + chunk, chunk)
+        parts = (rec.between(a, b) for a, b in zip(edges[:-1], edges[1:]))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=float(t_end), unit="s", desc="mapping", bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
-    for a, b in zip(edges[:-1], edges[1:]):
-        mapper.feed(rec.between(a, b))
-        if bar is not None:
-            bar.update(min(b, t_end) - bar.n)
+        bar = tqdm(total=float(rec.duration), unit="s", desc="mapping",
+                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+    t0 = rec.start_time
+    for part in parts:
+        mapper.feed(part)
+        if bar is not None and len(part.lidar):
+            bar.update(min(float(part.lidar.t[-1]) - t0, bar.total) - bar.n)
     mapper.finish()
     if bar is not None:
         bar.close()

@@ -3,7 +3,7 @@
 >>> from lidarmap.sim import load_scenario
 >>> run = load_scenario("thesis-b").run(seed=0)
 >>> sorted(run.streams())
-['commands', 'encoders', 'gyro', 'lidar', 'truth']
+['commands', 'encoders', 'gyro', 'lidar', 'received', 'truth']
 
 Worlds and scenarios are YAML files (``worlds/`` and ``scenarios/`` beside this module);
 :func:`load_world` and :func:`load_scenario` take a shipped name or a path.
