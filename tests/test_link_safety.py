@@ -196,7 +196,7 @@ def test_a_session_below_the_robots_last_number_catches_up(monkeypatch):
         assert c.acks() == [(5_000_000, "accepted")]
         c.close()
         # a host whose numbers start far below what the robot has accepted (it did not reboot)
-        monkeypatch.setattr(client_module, "_initial_seq", lambda: 1)
+        monkeypatch.setattr(client_module, "initial_seq", lambda: 1)
         with RobotLink("127.0.0.1", server.port, key=key) as link:
             assert link.command(1)
             assert wait_until(lambda: server.moving, 5.0)  # refused as a replay, then sent again higher up

@@ -25,6 +25,8 @@ from .errors import (
     LogLimitError,
     MapFileError,
     NumericalError,
+    RobotBusy,
+    RobotUnreachable,
 )
 from .core.se2 import (
     compose,
@@ -152,6 +154,8 @@ __all__ = [
     "Error",
     "IntegerError",
     "LinkError",
+    "RobotBusy",
+    "RobotUnreachable",
     "LogFormatError",
     "LogLimitError",
     "MapFileError",

@@ -16,6 +16,10 @@ that matches the mistake, so that existing ``except ValueError`` (or ``TypeError
     +-- NumericalError(Error, ValueError)     inputs whose result would not be finite
     +-- MapFileError(Error, ValueError)       a map (YAML + image) that cannot be loaded
     +-- LinkError(Error, OSError)             the robot link (serial port, protocol)
+        +-- RobotUnreachable(LinkError, ConnectionError)
+        |                                     cannot connect, or the robot has gone
+        +-- RobotBusy(LinkError, ConnectionError)
+                                              another client holds the robot
 
 The command line prints any of them as one line ``lidarmap CMD: error: ...`` and exits 2.
 """
@@ -35,6 +39,8 @@ __all__ = [
     "MapFileError",
     "NumericalError",
     "MissingExtraError",
+    "RobotBusy",
+    "RobotUnreachable",
 ]
 
 
@@ -111,3 +117,13 @@ class LinkError(Error, OSError):
 class MissingExtraError(Error, ImportError):
     """An optional feature whose package is not installed; the message says which extra to
     install (e.g. ``pip install 'lidarmap[ros]'`` for ROS bags)."""
+
+
+class RobotUnreachable(LinkError, ConnectionError):
+    """The robot cannot be reached: the connection is refused or times out, or the robot
+    went away and did not come back in time."""
+
+
+class RobotBusy(LinkError, ConnectionError):
+    """The robot serves another client: it refused this one (the message says who holds it),
+    or accepted the connection and sent nothing."""

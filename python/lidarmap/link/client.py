@@ -11,7 +11,13 @@ clock / 1e6; if the robot's clock restarts -- a reboot -- the link shifts it so 
 keep increasing). Text protocol: the robot sends no time, so each sample is stamped when
 its bytes arrive, in seconds of the host's monotonic clock since the link was created.
 Commands the host sends appear in the ``commands`` stream on the same time base (in
-framed mode through the clock offset measured with PING/PONG).
+framed mode through the clock offset measured with PING/PONG). Every chunk also carries a
+``received`` row: when the link handed it on (the link's clock) and its rows per stream,
+so that a recording replays in the chunks the live run had.
+
+The class is in three parts: this module (options, state, connection and the background
+thread), :mod:`lidarmap.link._send` (commands, heartbeats, pings) and
+:mod:`lidarmap.link._decode` (bytes to rows, the robot's clock).
 """
 from __future__ import annotations
 
@@ -28,23 +34,24 @@ import numpy as np
 
 from . import wire as proto
 from ..core._validate import positive
-from ..io.recording import VELOCITY_COMMAND, Commands, Recording
+from ..errors import RobotUnreachable
+from ..io.recording import Commands, Recording
+from ._decode import Decoder
 from ._outbox import PUBLISH_INTERVAL, Outbox, Streams
-from .text import TextLineParser, command_code, command_line, x4_to_bearing
+from ._send import HEARTBEAT_INTERVAL, LinkClosed, Sender, initial_seq, key_bytes
+from .text import TextLineParser
 
 __all__ = ["LinkClosed", "RobotLink", "parse_address"]
 
 _PROTOCOLS = ("auto", "text", "framed")
-_HEARTBEAT_INTERVAL = 0.1   # s; PROTOCOL.md: at least every 200 ms while a motion command is active
 _RECV_SIZE = 65536
-_SEQ_EPOCH = 1704067200     # 2024-01-01 UTC, s
-_SEQ_PER_SECOND = 16        # frames per second of wall clock that the starting sequence number allows
-_REPLAY_JUMP = 1 << 16      # sequence numbers first skipped when the robot reports a replay
 _OFFSET_SAMPLES = 8         # PONGs kept for the clock offset (the one with the shortest round trip wins)
-
-
-class LinkClosed(ConnectionError):
-    """The link is closed or the robot has gone and reconnection is off."""
+_COUNTERS = ("bytes_received", "connections", "disconnects", "failed_attempts", "lidar_samples", "gyro_readings",
+             "encoder_readings", "text_lines", "bad_lines", "text_dropped_bytes", "frames", "crc_errors",
+             "oversized", "bad_version", "malformed", "unknown", "frame_dropped_bytes", "truncated_bytes",
+             "discarded_text_lines", "commands_sent", "heartbeats_sent", "pings_sent", "pongs",
+             "unexpected_messages", "replay_jumps")
+_key_bytes = key_bytes  # the name the server imports
 
 
 def parse_address(text: str) -> Tuple[str, int]:
@@ -64,24 +71,17 @@ def parse_address(text: str) -> Tuple[str, int]:
     return host, number
 
 
-def _key_bytes(key: Union[None, str, bytes, bytearray]) -> Optional[bytes]:
-    if key is None:
-        return None
-    if isinstance(key, str):
-        key = key.encode("utf-8")
-    if not isinstance(key, (bytes, bytearray)) or not 1 <= len(key) <= 64:
-        raise ValueError("key must be 1 to 64 bytes (a str is taken as UTF-8), or None for an open robot")
-    return bytes(key)
+def _backoff(backoff) -> Tuple[float, float]:
+    try:
+        b0, b1 = (float(b) for b in backoff)
+    except (TypeError, ValueError):
+        raise ValueError(f"backoff must be (first delay, longest delay) in s, got {backoff!r}") from None
+    if not (0 < b0 <= b1 and math.isfinite(b1)):
+        raise ValueError(f"backoff must satisfy 0 < first <= longest (s), got {backoff!r}")
+    return b0, b1
 
 
-def _initial_seq() -> int:
-    """A first sequence number above those of earlier sessions: a keyed robot refuses
-    commands whose number is not above the last one it accepted, and it remembers that
-    number until it reboots. 16 per second of wall clock since 2024 (wraps in 2032)."""
-    return max(1, int((time.time() - _SEQ_EPOCH) * _SEQ_PER_SECOND)) & 0xFFFFFFFF
-
-
-class RobotLink:
+class RobotLink(Sender, Decoder):
     """A connection to the robot (or to ``lidarmap sim-robot``) over TCP.
 
     Parameters
@@ -99,7 +99,8 @@ class RobotLink:
     backoff : (first delay, longest delay) between connection attempts, s; the delay
         doubles after each failed attempt and starts again after a success.
     connect_timeout : s for the first connection (made in the constructor, which raises
-        ConnectionError when the robot is not there) and for each later attempt.
+        :class:`lidarmap.errors.RobotUnreachable`, a LinkError and a ConnectionError, when
+        the robot is not there) and for each later attempt.
     detect_timeout : in ``auto``, how long to wait for a framed answer to the first PING, s.
     ping_interval : s between PINGs (clock offset) in framed mode.
     robot : :class:`lidarmap.sim.RobotParams` whose nominal speeds of the discrete commands
@@ -112,7 +113,6 @@ class RobotLink:
     call it regularly. Use as a context manager or call :meth:`close` (which stops a
     moving robot first).
     """
-
     def __init__(
         self,
         host: str,
@@ -136,15 +136,10 @@ class RobotLink:
             raise ValueError(f"port must be a whole number 1-65535, got {port!r}")
         if protocol not in _PROTOCOLS:
             raise ValueError(f"protocol must be one of {_PROTOCOLS}, got {protocol!r}")
-        self._key = _key_bytes(key)
+        self._key = key_bytes(key)
         if self._key is not None and protocol == "text":
             raise ValueError("a key needs the framed protocol: text command lines carry no tag")
-        try:
-            b0, b1 = (float(b) for b in backoff)
-        except (TypeError, ValueError):
-            raise ValueError(f"backoff must be (first delay, longest delay) in s, got {backoff!r}") from None
-        if not (0 < b0 <= b1 and math.isfinite(b1)):
-            raise ValueError(f"backoff must satisfy 0 < first <= longest (s), got {backoff!r}")
+        self._backoff = _backoff(backoff)
         if robot is None:
             from ..sim.robot import RobotParams
 
@@ -152,32 +147,37 @@ class RobotLink:
         self._robot = robot
         self.host, self.port, self.requested_protocol = host, port, protocol
         self._reconnect = bool(reconnect)
-        self._backoff = (b0, b1)
         self._connect_timeout = positive(connect_timeout, "connect_timeout", "s")
         self._detect_timeout = positive(detect_timeout, "detect_timeout", "s")
         self._ping_interval = positive(ping_interval, "ping_interval", "s")
         self._t0 = time.monotonic()
-
         self.meta: Dict[str, Any] = {
             "source": "lidarmap.link", "robot": f"{host}:{port}", "protocol": protocol,
             "time_base": {"framed": "robot clock, s", "text": "arrival, s of the host's monotonic clock since "
-                          "the link started"},
+                          "the link started", "received": "s of the link's clock (host) when a chunk was handed on"},
             "text_protocol": {"quality": "0 (the text protocol sends none)",
                               "gyro_rate": "NaN (the text protocol sends only the yaw)"},
             **dict(meta or {}),
         }
-        # Shared state (self._lock): decoded data, published chunks, counters, clock offset.
-        self._box = Outbox(record, self.meta, overwrite)
+        self._box = Outbox(record, self.meta, overwrite, clock=self.time)
+        self._init_shared()
+        self._init_socket()
+        try:
+            self._connect()
+        except OSError as exc:
+            self._box.close()
+            raise RobotUnreachable(f"cannot connect to the robot at {host}:{port}: {exc}") from exc
+        self._thread = threading.Thread(target=self._run, name=f"RobotLink {host}:{port}", daemon=True)
+        self._thread.start()
+
+    def _init_shared(self) -> None:
+        """State shared by the threads under self._lock: decoded data, published chunks,
+        counters, the clock offset."""
         self._lock = self._box.lock
         self._pending = self._box.pending
         self._provisional = Streams()        # text lines received before the protocol is settled
         self._pending_commands: List[Tuple[float, int, float, float]] = []  # host time, code, v, omega
-        self._counts: Dict[str, int] = {k: 0 for k in (
-            "bytes_received", "connections", "disconnects", "failed_attempts", "lidar_samples", "gyro_readings",
-            "encoder_readings", "text_lines", "bad_lines", "text_dropped_bytes", "frames", "crc_errors",
-            "oversized", "bad_version", "malformed", "unknown", "frame_dropped_bytes", "truncated_bytes",
-            "discarded_text_lines", "commands_sent", "heartbeats_sent", "pings_sent", "pongs",
-            "unexpected_messages", "replay_jumps")}
+        self._counts: Dict[str, int] = {k: 0 for k in _COUNTERS}
         self._acks: Dict[str, int] = {r: 0 for r in proto.ACK_RESULTS}
         self._pongs: Deque[Tuple[float, float]] = deque(maxlen=_OFFSET_SAMPLES)  # (round trip s, offset s)
         self._status: Optional[proto.Status] = None
@@ -187,34 +187,26 @@ class RobotLink:
         self._replay_streak = 0                # replays since the last accepted command
         self._last_reconnect_time: Optional[float] = None
 
-        # Socket state (self._send_lock guards writes, the sequence number and the motion state).
+    def _init_socket(self) -> None:
+        """The socket's state (self._send_lock guards writes, the sequence number and the
+        motion state) and the reader thread's."""
         self._send_lock = threading.RLock()
         self._sock: Optional[socket.socket] = None
         self._mode: Optional[str] = None     # "detect", "text" or "framed" on the current connection
         self._settled = threading.Event()
-        self._seq = _initial_seq()
+        self._seq = initial_seq()
         self._active: Optional[Tuple[str, tuple]] = None   # the motion command being kept alive
         self._last_motion: Optional[Tuple[Tuple[str, tuple], int]] = None  # the last command and its seq
         self._next_heartbeat = 0.0
         self._next_ping = 0.0
         self._connected_at = 0.0
         self._dropped_at: Optional[float] = None
-
-        # Reader-thread state.
         self._frames = proto.FrameDecoder()
         self._text = TextLineParser()
         self._epoch_us = 0                   # added to the robot's clock after it restarted
         self._last_robot_us: Optional[int] = None
         self._check_epoch = False
         self._closing = threading.Event()
-
-        try:
-            self._connect()
-        except OSError as exc:
-            self._box.close()
-            raise ConnectionError(f"cannot connect to the robot at {host}:{port}: {exc}") from exc
-        self._thread = threading.Thread(target=self._run, name=f"RobotLink {host}:{port}", daemon=True)
-        self._thread.start()
 
     # ---------------------------------------------------------------- public state
     def time(self) -> float:
@@ -279,87 +271,6 @@ class RobotLink:
         return self._settled.wait(timeout)
 
     # ---------------------------------------------------------------- commands
-    def command(self, code: int) -> bool:
-        """Send a thesis command (0 stop, 1 forward, 2 backward, 3 left, 4 right).
-
-        A motion command is kept alive with heartbeats (framed) or by repeating its line
-        (text) every 100 ms until the next command; the robot's watchdog stops it 500 ms
-        after they stop. Returns False when the robot is not connected (nothing was sent).
-        """
-        code = command_code(code)
-        v, omega = self._robot.command_velocity(code)
-        return self._send_command(("discrete", (code,)), code, v, omega)
-
-    def drive(self, v: float, omega: float) -> bool:
-        """Send a (v m/s, omega rad/s counter-clockwise) command; framed protocol only."""
-        for name, value in (("v", v), ("omega", omega)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-        if self._sock is not None:
-            self._settled.wait(self._detect_timeout + 1.0)
-        if self._mode == "text":
-            raise ValueError("the text protocol has only the commands 0-4; (v, omega) needs the framed protocol")
-        return self._send_command(("velocity", (float(v), float(omega))), VELOCITY_COMMAND, float(v), float(omega))
-
-    def stop(self) -> bool:
-        """Send a stop (command 0)."""
-        return self.command(0)
-
-    def _send_command(self, kind: Tuple[str, tuple], code: int, v: float, omega: float) -> bool:
-        if self._closing.is_set():
-            raise LinkClosed("the link is closed")
-        if self._sock is None:
-            return False
-        # Before the protocol is known, wait for it: a keyed robot needs the tagged frame.
-        self._settled.wait(self._detect_timeout + 1.0)
-        with self._send_lock:
-            moving = kind[1] not in ((0,), (0.0, 0.0))  # a discrete 0 or v = omega = 0 is a stop
-            if not self._send_motion(kind):
-                return False
-            self._last_motion = (kind, (self._seq - 1) & 0xFFFFFFFF)
-            self._active = kind if moving else None
-            self._next_heartbeat = self.time() + _HEARTBEAT_INTERVAL
-            with self._lock:
-                self._counts["commands_sent"] += 1
-                self._pending_commands.append((self.time(), code, v, omega))
-        return True
-
-    def _send_motion(self, kind: Tuple[str, tuple]) -> bool:
-        """The command's frame or line; the caller holds the send lock."""
-        if self._mode == "framed":
-            if kind[0] == "discrete":
-                return self._send_frame(lambda s, t: proto.encode_discrete_command(s, t, kind[1][0], key=self._key))
-            return self._send_frame(lambda s, t: proto.encode_velocity_command(s, t, *kind[1], key=self._key))
-        if kind[0] != "discrete":
-            return False
-        return self._write(command_line(kind[1][0]))
-
-    def _send_frame(self, build) -> bool:
-        with self._send_lock:
-            frame = build(self._seq, self._host_us())
-            if not self._write(frame):
-                return False
-            self._seq = (self._seq + 1) & 0xFFFFFFFF
-            return True
-
-    def _write(self, data: bytes) -> bool:
-        with self._send_lock:
-            sock = self._sock
-            if sock is None:
-                return False
-            try:
-                sock.sendall(data)
-                return True
-            except OSError:  # gone, or not reading for 2 s: a frame may be cut, so end the connection
-                try:
-                    sock.shutdown(socket.SHUT_RDWR)  # the reader thread sees it and reconnects
-                except OSError:
-                    pass
-                return False
-
-    def _host_us(self) -> int:
-        return int(self.time() * 1e6)
-
     # ---------------------------------------------------------------- data
     def poll(self, timeout: float = 0.0) -> Recording:
         """Everything received since the last call, as a :class:`~lidarmap.recording.Recording`
@@ -415,23 +326,6 @@ class RobotLink:
                 else:
                     self._mode = "detect"
                 self._ping(first=True)
-
-    def _ping(self, first: bool = False) -> None:
-        """Send a PING. The first one of a connection in ``auto`` has no 0x0A byte, so that
-        the original ESP32 program (which cuts what it receives at newlines) forwards it to
-        the UNO as one line that is not a command."""
-        with self._send_lock:
-            t = self._host_us()
-            if first and self._mode == "detect":
-                while b"\n" in proto.encode_ping(self._seq, t):
-                    if b"\n" in self._seq.to_bytes(4, "little"):
-                        self._seq = (self._seq + 1) & 0xFFFFFFFF
-                    else:
-                        t += 1
-            if self._send_frame(lambda s, _t: proto.encode_ping(s, t)):
-                with self._lock:
-                    self._counts["pings_sent"] += 1
-            self._next_ping = self.time() + self._ping_interval
 
     def _settle(self, mode: str) -> None:
         self._mode = mode
@@ -533,117 +427,11 @@ class RobotLink:
                 self._after_replay()
             if self._active is not None and now >= self._next_heartbeat and self._sock is not None:
                 self._heartbeat()
-                self._next_heartbeat = now + _HEARTBEAT_INTERVAL
+                self._next_heartbeat = now + HEARTBEAT_INTERVAL
             if self._mode == "framed" and now >= self._next_ping and self._sock is not None:
                 self._ping()
         with self._lock:
             self._publish()
-
-    def _after_replay(self) -> None:
-        """The robot refused a frame as a replay: it remembers a higher sequence number from
-        an earlier session (it keeps it until it reboots). Jump past it and, if the refused
-        frame was the last command, send that command again (caller holds the send lock)."""
-        refused, self._replayed = self._replayed, None
-        # 2^16 numbers, doubling while the refusals go on: any gap is passed in at most 16 jumps
-        self._seq = (self._seq + (_REPLAY_JUMP << min(self._replay_streak, 15))) & 0xFFFFFFFF
-        self._replay_streak += 1
-        with self._lock:
-            self._counts["replay_jumps"] += 1
-        if self._last_motion is not None and self._last_motion[1] == refused and self._mode == "framed":
-            kind = self._last_motion[0]
-            if self._send_motion(kind):
-                self._last_motion = (kind, (self._seq - 1) & 0xFFFFFFFF)
-
-    def _heartbeat(self) -> None:
-        """Keep the active motion command alive: a HEARTBEAT frame, or in text mode the
-        command line again (the text protocol has no heartbeat; PROTOCOL.md)."""
-        if self._mode == "framed":
-            sent = self._send_frame(lambda s, t: proto.encode_heartbeat(s, t, key=self._key))
-        else:
-            sent = self._send_motion(self._active)
-        if sent:
-            with self._lock:
-                self._counts["heartbeats_sent"] += 1
-
-    # ---------------------------------------------------------------- decoding
-    def _receive(self, data: bytes, now: float) -> None:
-        with self._lock:
-            self._counts["bytes_received"] += len(data)
-            if self._mode == "detect":
-                start = data.find(proto.SYNC[:1])  # text is ASCII: a 0xEB byte starts the frames
-                if start < 0:
-                    self._text_samples(data, now, self._provisional)
-                    return
-                self._text_samples(data[:start], now, self._provisional)
-                self._settle("framed")
-                data = data[start:]
-            if self._mode == "text":
-                self._text_samples(data, now, self._pending)
-            elif self._mode == "framed":
-                for msg in self._frames.feed(data):
-                    self._message(msg, now)
-
-    def _text_samples(self, data: bytes, now: float, into: Streams) -> None:
-        angle_deg, distance_mm, yaw_deg = self._text.feed(data)
-        n = len(angle_deg)
-        if not n:
-            return
-        # On a robot time base (an earlier connection was framed) arrival times are moved to it.
-        shift = (self._offset or 0.0) if self._time_base == "robot" else 0.0
-        t = np.full(n, now + shift)
-        rng = distance_mm / 1000.0
-        into.lidar.append((t, x4_to_bearing(np.radians(angle_deg)), rng, np.zeros(n, dtype=np.uint8)))
-        into.gyro.append((t.copy(), np.full(n, np.nan), np.mod(np.radians(yaw_deg), 2.0 * np.pi)))
-        self._counts["lidar_samples"] += n
-        self._counts["gyro_readings"] += n
-
-    def _robot_seconds(self, time_us: int, now: float) -> float:
-        """A robot time stamp as seconds, shifted if the robot's clock restarted."""
-        if self._check_epoch:
-            self._check_epoch = False
-            if self._last_robot_us is not None and time_us + self._epoch_us < self._last_robot_us:
-                gap_us = int((now - (self._dropped_at if self._dropped_at is not None else now)) * 1e6)
-                self._epoch_us = self._last_robot_us + gap_us - time_us
-        us = time_us + self._epoch_us
-        if self._last_robot_us is None or us > self._last_robot_us:
-            self._last_robot_us = us
-        return us * 1e-6
-
-    def _message(self, msg: proto.Message, now: float) -> None:
-        t0 = self._robot_seconds(msg.time_us, now)
-        if isinstance(msg, proto.LidarSamples):
-            n = len(msg.angles)
-            if n:
-                t = t0 + np.arange(n) * (msg.sample_interval_us * 1e-6)
-                self._robot_seconds(msg.time_us + (n - 1) * msg.sample_interval_us, now)
-                self._pending.lidar.append((t, x4_to_bearing(msg.angles), msg.ranges.astype(np.float64),
-                                            msg.quality.astype(np.uint8)))
-                self._counts["lidar_samples"] += n
-        elif isinstance(msg, proto.Gyro):
-            self._pending.gyro.append((np.array([t0]), np.array([msg.rate]), np.array([msg.yaw])))
-            self._counts["gyro_readings"] += 1
-        elif isinstance(msg, proto.Encoders):
-            self._pending.encoders.append((np.array([t0]), np.array([msg.left_ticks]), np.array([msg.right_ticks])))
-            self._counts["encoder_readings"] += 1
-        elif isinstance(msg, proto.Pong):
-            host_us = int(now * 1e6)
-            round_trip = (host_us - msg.host_send_us) - (msg.time_us - msg.robot_receive_us)
-            self._pongs.append((round_trip * 1e-6, (msg.clock_offset_us(host_us) + self._epoch_us) * 1e-6))
-            self._offset = min(self._pongs)[1]
-            self._counts["pongs"] += 1
-        elif isinstance(msg, proto.Status):
-            self._status = msg
-        elif isinstance(msg, proto.CommandAck):
-            self._acks[msg.result] += 1
-            if msg.result == "replay":
-                # a refused heartbeat must not hide a refused command: that one is sent again
-                last = self._last_motion
-                if self._replayed is None or (last is not None and msg.acked_seq == last[1]):
-                    self._replayed = msg.acked_seq
-            elif msg.result == "accepted":
-                self._replay_streak = 0
-        else:
-            self._counts["unexpected_messages"] += 1
 
     # ---------------------------------------------------------------- closing
     def close(self) -> None:
