@@ -122,8 +122,9 @@ def test_teleop_command_needs_a_terminal(capsys, monkeypatch):
 def test_a_key_with_the_text_protocol_is_refused_before_connecting(capsys, tmp_path):
     pytest.importorskip("lidarmap.mapper")
     args = parse(["run", "--connect", "127.0.0.1:9", "--protocol", "text", "--key", "k", "--out", str(tmp_path)])
-    assert args.func(args) == 1
+    assert args.func(args) == 2
     err = capsys.readouterr().err
+    assert err.startswith("lidarmap run: error: ") and err.count("\n") == 1
     assert "framed protocol" in err and "cannot connect" not in err
 
 

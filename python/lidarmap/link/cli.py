@@ -7,6 +7,8 @@ lidarmap.link`` runs them on their own.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import signal
 import sys
 import threading
@@ -54,9 +56,11 @@ def _link_options(p: argparse.ArgumentParser) -> None:
 
 def add_link_commands(subparsers) -> None:
     """Register ``run``, ``teleop`` and ``sim-robot`` on an argparse subparsers object."""
-    p = subparsers.add_parser("run", help="map live from the robot (TCP) or from an X4 on a serial port",
+    p = subparsers.add_parser("run", help="drive and map live: the robot (TCP) or an X4 on a serial port",
                               description="Live mapping: the robot's stream (or an X4 on a USB-serial adapter) "
-                                          "into the mapper; writes the same outputs as demo into --out.")
+                                          "into the mapper, driven with the arrow keys or WASD (space/Esc: stop) "
+                                          "in the window or, with --no-window, the terminal; writes the same "
+                                          "outputs as demo into --out. Ctrl-C or SIGTERM ends it and saves.")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--connect", type=_address, metavar="HOST:PORT", help="the robot's address (thesis: port 80)")
     src.add_argument("--serial", metavar="PORT", help="an X4 on a serial port (128000 baud), e.g. /dev/ttyUSB0")
@@ -65,7 +69,10 @@ def add_link_commands(subparsers) -> None:
     p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: at Ctrl-C)")
     p.add_argument("--preset", default="default", help="mapper preset: default or thesis")
     p.add_argument("--config", type=Path, metavar="FILE", help="mapper configuration YAML (instead of --preset)")
-    p.add_argument("--no-window", action="store_true", help="do not show the map while it grows")
+    p.add_argument("--no-window", action="store_true",
+                   help="do not show the map while it grows (the keys are then read from the terminal)")
+    p.add_argument("--give-up", type=_positive, default=30.0, metavar="S",
+                   help="when the robot goes away, reconnect for S seconds, then save and exit (default 30)")
     p.add_argument("--viewer", choices=["matplotlib", "rerun"], default="matplotlib",
                    help="rerun: the run in the Rerun viewer once it ends (extra 'viewer')")
     p.add_argument("--save-rrd", metavar="FILE", help="with --viewer rerun: write a .rrd file instead")
@@ -101,21 +108,69 @@ def _open_link(args):
     return RobotLink(host, port, protocol=args.protocol, key=args.key, record=args.record)
 
 
-def run_command(args) -> int:
-    """``lidarmap run``: live mapping into ``--out``."""
+def _fail(command: str, exc: BaseException) -> int:
+    print(f"lidarmap {command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+    return 2
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: threading.Event):
+    """While inside: SIGINT and SIGTERM set ``stop`` (the run ends the same way for both:
+    outputs and the recording saved); the handlers before are put back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        from ..config import MapperConfig
-        from ..mapping.mapper import Mapper
-    except ImportError as exc:
-        print(f"lidarmap run: the mapper is not available ({exc})", file=sys.stderr)
-        return 2
-    from .live import LiveView, map_live
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _warm_up_plotting() -> None:
+    """Import matplotlib (for map.png) in the background while the run goes on: on a busy
+    machine the import takes seconds, which the save at the end -- after a robot went away,
+    or a SIGTERM -- should not have to wait for."""
+    def load() -> None:
+        try:
+            import matplotlib
+
+            if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg") and not (
+                    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                matplotlib.use("Agg")
+            import matplotlib.pyplot  # noqa: F401
+
+            from .. import plots  # noqa: F401
+        except Exception:  # the save will say what is wrong
+            pass
+
+    threading.Thread(target=load, name="lidarmap run: matplotlib", daemon=True).start()
+
+
+def _caption(source, driver) -> str:
+    """The live window's line: link health and the last command."""
+    s = source.stats()
+    rtt = getattr(source, "round_trip", None)
+    now = source.time() if hasattr(source, "time") else 1.0
+    rate = s.get("lidar_samples", 0) / max(now, 1e-3)
+    parts = [f"{rate:.0f} samples/s", f"dropped {s.get('dropped_bytes', 0)} B",
+             "latency " + ("-" if rtt is None else f"{1e3 * rtt / 2:.1f} ms"),
+             "connected" if getattr(source, "connected", True) else "DISCONNECTED"]
+    if driver is not None:
+        parts.append(f"last command {driver.last}")
+    return "   ".join(parts)
+
+
+def run_command(args) -> int:
+    """``lidarmap run``: live mapping into ``--out``, driven with the keys."""
+    from ..config import MapperConfig
+    from ..mapping.mapper import Mapper
 
     try:
         cfg = MapperConfig.from_yaml(args.config) if args.config else MapperConfig.preset(args.preset)
     except (OSError, ValueError) as exc:
-        print(f"lidarmap run: {exc}", file=sys.stderr)
-        return 2
+        return _fail("run", exc)
     try:
         if args.connect is not None:
             source = _open_link(args)
@@ -125,19 +180,51 @@ def run_command(args) -> int:
 
             source = X4Serial(args.serial, record=args.record)
             where = args.serial
-    except ImportError as exc:
-        print(f"lidarmap run: {exc}", file=sys.stderr)
-        return 2
-    except (OSError, ValueError) as exc:  # ConnectionError, a missing port, an existing --record file
-        print(f"lidarmap run: {exc}", file=sys.stderr)
-        return 1
+    except (ImportError, OSError, ValueError) as exc:  # no robot, a missing port, an existing --record file
+        return _fail("run", exc)
+    mapper = Mapper(cfg, start=(0.0, 0.0, 0.0))
     try:
-        mapper = Mapper(cfg, start=(0.0, 0.0, 0.0))
-        view = None if args.no_window else LiveView(mapper)
-        print(f"lidarmap run: mapping from {where}" + ("" if args.duration else " (Ctrl-C to stop)"), flush=True)
-        summary = map_live(source, mapper, duration=args.duration, view=view)
+        summary = _map(args, source, mapper, where)
     finally:
         source.close()
+    return _finish_run(args, source, mapper, summary, where)
+
+
+def _map(args, source, mapper, where: str):
+    """The live loop: the window or the terminal's keys, signals, the link watch."""
+    from .drive import KeyDriver, TerminalKeys
+    from .live import LinkWatch, LiveView, map_live
+
+    driver = KeyDriver(source) if hasattr(source, "command") else None
+    keys = None
+    view = None
+    if not args.no_window:
+        view = LiveView(mapper, caption=lambda: _caption(source, driver),
+                        on_key=None if driver is None else driver.press)
+    else:
+        _warm_up_plotting()
+        if driver is not None and sys.stdin.isatty():
+            keys = TerminalKeys()
+    stop = threading.Event()
+    watch = LinkWatch(source, give_up=args.give_up, busy_after=min(5.0, args.give_up),
+                      status=lambda line: print(f"lidarmap run: {line}", file=sys.stderr, flush=True))
+    how = "arrows/WASD drive, space/Esc stop; " if driver is not None else ""
+    print(f"lidarmap run: mapping from {where} (" + how + ("" if args.duration else "Ctrl-C ends") + ")", flush=True)
+    with keys if keys is not None else contextlib.nullcontext(), _stop_on_signals(stop):
+        step = None if keys is None else (lambda: [driver.press(k) for k in keys.read()])
+        return map_live(source, mapper, duration=args.duration, view=view, stop=stop, watch=watch, on_step=step)
+
+
+def _finish_run(args, source, mapper, summary, where: str) -> int:
+    from ..errors import LinkError, RobotBusy, RobotUnreachable
+
+    stats = source.stats()
+    if summary["ended"] == "busy":
+        return _fail("run", RobotBusy(f"the robot at {where} is busy: {summary['reason']}"))
+    if mapper.stats.revolutions == 0:
+        why = summary["reason"] or f"no LiDAR revolution from {where} in {summary['seconds']:.1f} s"
+        err = RobotUnreachable if summary["ended"] == "gone" else LinkError
+        return _fail("run", err(f"nothing to map: {why}" + (f"; recorded to {args.record}" if args.record else "")))
     args.out.mkdir(parents=True, exist_ok=True)
     mapper.save(args.out)
     if args.viewer == "rerun" or args.save_rrd:
@@ -145,12 +232,13 @@ def run_command(args) -> int:
         from ..viz.rerun import log_run
 
         log_run(MappingRun(mapper), save=args.save_rrd, spawn=not args.no_window)
-    stats = source.stats()
     print(f"lidarmap run: {summary['revolutions']} revolutions, {summary['lidar_samples']} samples in "
           f"{summary['seconds']:.1f} s; dropped {stats.get('dropped_bytes', 0)} bytes, "
           f"{stats.get('reconnects', 0)} reconnections; outputs in {args.out}")
     if args.record is not None:
         print(f"lidarmap run: recorded to {args.record}")
+    if summary["ended"] == "gone":
+        return _fail("run", RobotUnreachable(f"{summary['reason']} ({where}): gave up; outputs saved in {args.out}"))
     return 0
 
 
