@@ -271,22 +271,25 @@ def test_commands_in_text_mode_are_repeated_as_heartbeats():
     assert moving and 8 <= n <= 13  # the line once, then again every 100 ms
 
 
-def test_server_runs_at_its_rate_and_serves_one_client_at_a_time():
+def test_server_runs_at_its_rate_and_the_text_program_serves_one_client_at_a_time():
     with SimRobotServer(load_scenario("thesis-b").simulator(0), protocol="text", rate=2.0) as server:
         t0 = time.monotonic()
         start = server.call(lambda s: s.time)
         with RobotLink("127.0.0.1", server.port, protocol="text") as link:
             assert len(collect(link, 1.0, until=lambda r: len(r.lidar) > 100).lidar) > 100
-            second = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)  # waits in the backlog
-            second.settimeout(0.3)
-            with pytest.raises(socket.timeout):
-                second.recv(100)
-        second.settimeout(2.0)
-        assert second.recv(100)[:1].isdigit()  # served once the first client has gone
-        second.close()
+            second = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)
+            second.settimeout(10.0)
+            assert second.recv(100).startswith(b"BUSY robot held by 127.0.0.1:")  # then closed
+            assert second.recv(100) == b""
+            second.close()
+        assert wait_until(lambda: server.clients == 0, 10.0)
+        third = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)
+        third.settimeout(10.0)
+        assert third.recv(100)[:1].isdigit()  # served once the first client has gone
+        third.close()
         elapsed, simulated = time.monotonic() - t0, server.call(lambda s: s.time) - start
     assert simulated == pytest.approx(2.0 * elapsed, rel=0.05, abs=0.03)
-    assert server.stats()["clients"] == 2
+    assert server.stats()["clients"] == 2 and server.stats()["busy_refusals"] == 1
 
 
 # ------------------------------------------------------------------ hostile byte streams

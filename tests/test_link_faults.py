@@ -74,16 +74,23 @@ def test_run_gives_up_on_a_robot_that_went_away_and_saves(tmp_path, capsys):
     assert read_log(log).meta["log_complete"]
 
 
-def test_run_on_a_busy_robot_says_so_and_saves_nothing(tmp_path, capsys):
+def test_run_on_a_busy_robot_names_the_driver_and_saves_nothing(tmp_path, capsys):
     with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), port=0) as server:
-        with RobotLink("127.0.0.1", server.port) as holder:
-            assert wait_until(lambda: holder.stats()["lidar_samples"] > 0, 10.0)
+        links = [RobotLink("127.0.0.1", server.port) for _ in range(4)]  # every slot of the robot
+        try:
+            assert wait_until(lambda: all(link.stats()["lidar_samples"] > 0 for link in links), 20.0)
+            assert links[2].command(3)  # the first motion command: this client drives
+            assert wait_until(lambda: server.driver is not None, 10.0)
+            driver = server.driver
             thread, result = _run_in_thread(["run", "--connect", f"127.0.0.1:{server.port}", "--out",
-                                             str(tmp_path / "out"), "--no-window", "--give-up", "2"])
+                                             str(tmp_path / "out"), "--no-window", "--give-up", "5"])
             thread.join(60.0)
+        finally:
+            for link in links:
+                link.close()
     assert not thread.is_alive() and result["rc"] == 2
     err = capsys.readouterr().err
-    assert err.count("lidarmap run: error:") == 1 and "busy" in err
+    assert err.count("lidarmap run: error:") == 1 and f"BUSY robot held by {driver}" in err, err
     assert not (tmp_path / "out").exists()
 
 

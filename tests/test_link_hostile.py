@@ -307,6 +307,7 @@ def test_decoder_capacity_is_bounded():
 def test_constants_come_from_the_firmware():
     assert proto.ROBOT["watchdog"] == 0.5
     assert proto.ROBOT["max_wheel_speed"] == pytest.approx(120 * 2 * math.pi / 60 * 0.035, rel=1e-6)
-    assert proto.ACK_RESULTS == ("accepted", "missing_tag", "bad_tag", "replay", "invalid")
+    assert proto.ACK_RESULTS == ("accepted", "missing_tag", "bad_tag", "replay", "invalid", "not_driver")
+    assert proto.STATUS_OBSERVER == 0x20
     assert proto.MAX_FRAME_SIZE == proto.MAX_PAYLOAD + proto.FRAME_OVERHEAD == 1046
     assert (proto.STATUS_WATCHDOG_TRIPPED, proto.STATUS_GYRO_CALIBRATING) == (1, 16)

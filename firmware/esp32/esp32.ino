@@ -17,19 +17,24 @@ const int kUnoRx = 4, kUnoTx = 5;  // UART1 to the UNO at 9600 baud, as the thes
 HardwareSerial lidar_serial(2);
 HardwareSerial uno_serial(1);
 WiFiServer server(kPort);
-WiFiClient client;
+// One client drives, the others observe (the Bridge decides); a connection beyond the last
+// slot gets the Bridge's BUSY line and is closed.
+WiFiClient clients[lidarmap_fw::kMaxPcClients];
+bool slot_used[lidarmap_fw::kMaxPcClients];
 
 struct ClientOut : lidarmap_fw::ByteSink {
+  size_t slot = 0;
   void write(const uint8_t* d, size_t n) {
-    if (client && client.connected()) client.write(d, n);
+    WiFiClient& c = clients[slot];
+    if (c && c.connected()) c.write(d, n);
   }
 };
 struct UnoOut : lidarmap_fw::ByteSink {
   void write(const uint8_t* d, size_t n) { uno_serial.write(d, n); }
 };
-ClientOut pc_out;
+ClientOut pc_out[lidarmap_fw::kMaxPcClients];
 UnoOut uno_out;
-lidarmap_fw::Bridge bridge(lidarmap_fw::default_bridge_params(), pc_out, uno_out);
+lidarmap_fw::Bridge bridge(lidarmap_fw::default_bridge_params(), pc_out[0], uno_out);
 
 void mpu_write(uint8_t reg, uint8_t value) {
   Wire.beginTransmission(lidarmap_fw::mpu6050::kAddress);
@@ -58,21 +63,43 @@ void setup() {
   mpu_write(lidarmap_fw::mpu6050::kRegGyroConfig, lidarmap_fw::mpu6050::kGyroConfigFs500);
   WiFi.begin(kSsid, kPassword);
   server.begin();
-  client.setNoDelay(true);
+  for (size_t i = 0; i < lidarmap_fw::kMaxPcClients; ++i) {
+    pc_out[i].slot = i;
+    if (i) bridge.set_pc_sink(i, pc_out[i]);
+  }
+}
+
+void accept_clients() {
+  for (size_t i = 0; i < lidarmap_fw::kMaxPcClients; ++i) {
+    if (slot_used[i] && !clients[i].connected()) {
+      bridge.on_pc_disconnected(i, micros());
+      clients[i].stop();
+      slot_used[i] = false;
+    }
+  }
+  WiFiClient next = server.accept();
+  if (!next) return;
+  next.setNoDelay(true);
+  const int slot = bridge.free_slot();
+  if (slot < 0) {
+    char line[160];
+    next.write(reinterpret_cast<const uint8_t*>(line), bridge.busy_line(line, sizeof line));
+    next.stop();
+    return;
+  }
+  char name[lidarmap_fw::kMaxClientName];
+  snprintf(name, sizeof name, "%s:%u", next.remoteIP().toString().c_str(), static_cast<unsigned>(next.remotePort()));
+  clients[slot] = next;
+  slot_used[slot] = true;
+  bridge.on_pc_connected(slot, micros(), name);
 }
 
 void loop() {
   uint8_t buf[256];
-  if (!client || !client.connected()) {
-    if (client) bridge.on_pc_disconnected(micros());
-    client = server.accept();
-    if (client) {
-      client.setNoDelay(true);
-      bridge.on_pc_connected(micros());
-    }
-  }
+  accept_clients();
   int n;
-  while (client && (n = client.read(buf, sizeof buf)) > 0) bridge.on_pc_bytes(buf, n, micros());
+  for (size_t i = 0; i < lidarmap_fw::kMaxPcClients; ++i)
+    while (slot_used[i] && (n = clients[i].read(buf, sizeof buf)) > 0) bridge.on_pc_bytes(i, buf, n, micros());
   while ((n = lidar_serial.read(buf, sizeof buf)) > 0) bridge.on_lidar_bytes(buf, n, micros());
   while ((n = uno_serial.read(buf, sizeof buf)) > 0) bridge.on_uno_bytes(buf, n, micros());
   static uint32_t last_gyro_us = 0;

@@ -191,3 +191,93 @@ TEST(Bridge, ShortContiguousPacketsCanShareAFrame) {
   EXPECT_EQ(count, 3);
   EXPECT_EQ(got.headers[1].time_us, 101800u);
 }
+
+namespace {
+std::vector<uint8_t> discrete(uint32_t seq, uint8_t command) {
+  uint8_t p[kMaxPayload];
+  const size_t n = encode_discrete_command(p, sizeof p, command, nullptr);
+  return frame(kMsgCommandDiscrete, seq, std::vector<uint8_t>(p, p + n));
+}
+std::vector<uint8_t> ping_frame(uint32_t seq) {
+  uint8_t ping[8];
+  encode_ping(ping, sizeof ping, PingMsg{1});
+  return frame(kMsgPing, seq, std::vector<uint8_t>(ping, ping + 8));
+}
+}  // namespace
+
+TEST(Bridge, OneClientDrivesTheOthersObserve) {
+  Capture pc0, pc1, pc2, uno;
+  Bridge b(default_bridge_params(), pc0, uno);
+  b.set_pc_sink(1, pc1);
+  b.set_pc_sink(2, pc2);
+  b.on_pc_connected(0, 0, "10.0.0.2:5000");
+  b.on_pc_connected(1, 0, "10.0.0.3:5001");
+  b.on_pc_connected(2, 0, "10.0.0.4:5002");
+  EXPECT_EQ(b.driver(), -1);
+  auto p0 = ping_frame(1), p1 = ping_frame(1);
+  b.on_pc_bytes(0, p0.data(), p0.size(), 100);  // both framed, client 2 stays on text
+  b.on_pc_bytes(1, p1.data(), p1.size(), 100);
+  pc0.bytes.clear();
+  pc1.bytes.clear();
+  // client 1 sends the first motion command: it drives
+  auto go = discrete(2, kCommandForward);
+  b.on_pc_bytes(1, go.data(), go.size(), 200);
+  EXPECT_EQ(b.driver(), 1);
+  EXPECT_TRUE(b.motion_active());
+  // client 0's command is refused with "not driver" and never reaches the UNO
+  const size_t uno_before = uno.bytes.size();
+  auto left = discrete(3, kCommandLeft);
+  b.on_pc_bytes(0, left.data(), left.size(), 300);
+  EXPECT_EQ(uno.bytes.size(), uno_before);
+  Frames f0 = frames_of(pc0.bytes);
+  ASSERT_EQ(f0.headers.size(), 1u);
+  EXPECT_EQ(f0.headers[0].type, kMsgCommandAck);
+  CommandAckMsg ack;
+  ASSERT_TRUE(decode_command_ack(f0.payloads[0].data(), f0.payloads[0].size(), &ack));
+  EXPECT_EQ(ack.result, kAckNotDriver);
+  EXPECT_EQ(ack.acked_seq, 3u);
+  EXPECT_EQ(b.refused_commands(), 1u);
+  // the stream goes to every client, each in its protocol
+  pc0.bytes.clear();
+  b.on_lidar_bytes(kPacket.data(), kPacket.size(), 1000);
+  b.tick(20000);
+  EXPECT_EQ(frames_of(pc0.bytes).headers.size(), frames_of(pc1.bytes).headers.size());
+  EXPECT_GE(frames_of(pc0.bytes).headers.size(), 1u);
+  EXPECT_EQ(pc2.text(), "3.23781,1000.00000,0.00000\n15.00000,0.00000,0.00000\n");
+  // STATUS tells the observer it observes, the driver that it drives
+  b.tick(1000000);
+  bool saw0 = false, saw1 = false;
+  for (int k = 0; k < 2; ++k) {
+    Frames f = frames_of(k ? pc1.bytes : pc0.bytes);
+    for (size_t i = 0; i < f.headers.size(); ++i) {
+      if (f.headers[i].type != kMsgStatus) continue;
+      StatusMsg s;
+      ASSERT_TRUE(decode_status(f.payloads[i].data(), f.payloads[i].size(), &s));
+      (k ? saw1 : saw0) = true;
+      EXPECT_EQ(bool(s.flags & kStatusObserver), k == 0);
+    }
+  }
+  EXPECT_TRUE(saw0 && saw1);
+  // an observer's stop is obeyed (a stop always is)
+  auto stop = discrete(4, kCommandStop);
+  b.on_pc_bytes(0, stop.data(), stop.size(), 1100000);
+  EXPECT_FALSE(b.motion_active());
+  EXPECT_EQ(b.driver(), 1);
+  // every slot taken: a fifth connection gets the BUSY line naming the driver
+  b.on_pc_connected(3, 0, "10.0.0.5:5003");
+  EXPECT_EQ(b.free_slot(), -1);
+  char line[160];
+  const std::string busy(line, b.busy_line(line, sizeof line));
+  EXPECT_EQ(busy.rfind("BUSY robot held by 10.0.0.3:5001", 0), 0u) << busy;
+  // the driver leaves: the motors stop, the next motion command's sender drives
+  b.on_pc_bytes(1, go.data(), go.size(), 1200000);
+  EXPECT_TRUE(b.motion_active());
+  b.on_pc_disconnected(1, 1300000);
+  EXPECT_FALSE(b.motion_active());
+  EXPECT_EQ(b.driver(), -1);
+  EXPECT_EQ(b.free_slot(), 1);
+  auto go0 = discrete(5, kCommandForward);
+  b.on_pc_bytes(0, go0.data(), go0.size(), 1400000);
+  EXPECT_EQ(b.driver(), 0);
+  EXPECT_TRUE(b.motion_active());
+}

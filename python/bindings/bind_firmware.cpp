@@ -566,6 +566,7 @@ void define_firmware(py::module_& m) {
   acks["bad_tag"] = static_cast<int>(fw::kAckBadTag);
   acks["replay"] = static_cast<int>(fw::kAckReplay);
   acks["invalid"] = static_cast<int>(fw::kAckInvalid);
+  acks["not_driver"] = static_cast<int>(fw::kAckNotDriver);
   m.attr("PROTOCOL_ACK_RESULTS") = acks;
   py::dict flags;
   flags["WATCHDOG_TRIPPED"] = fw::kStatusWatchdogTripped;
@@ -573,6 +574,7 @@ void define_firmware(py::module_& m) {
   flags["LIDAR_OK"] = fw::kStatusLidarOk;
   flags["GYRO_OK"] = fw::kStatusGyroOk;
   flags["GYRO_CALIBRATING"] = fw::kStatusGyroCalibrating;
+  flags["OBSERVER"] = fw::kStatusObserver;
   m.attr("PROTOCOL_STATUS_FLAGS") = flags;
 
   // The robot's own settings (firmware defaults), SI units.

@@ -138,14 +138,17 @@ class VirtualRobot {
  public:
   explicit VirtualRobot(const Config& c)
       : cfg_(c),
-        bridge_(bridge_params(c), pc_out_, esp_to_uno_),
-        thesis_(pc_out_, esp_to_uno_, c.calibration_samples, c.sample_interval_us),
+        bridge_(bridge_params(c), pc_out_[0], esp_to_uno_),
+        thesis_(pc_out_[0], esp_to_uno_, c.calibration_samples, c.sample_interval_us),
         robot_(robot_params(c), uno_to_esp_) {
     if (c.key) {
       if (!robot_.set_key(reinterpret_cast<const uint8_t*>(c.key->data()), c.key->size()))
         throw py::value_error("key must be 1 to 64 bytes");
     }
-    pc_out_.open = false;
+    for (size_t i = 0; i < fw::kMaxPcClients; ++i) {
+      pc_out_[i].open = false;
+      if (i) bridge_.set_pc_sink(i, pc_out_[i]);
+    }
     last_commands_ = robot_.motors().commands();
     last_trips_ = robot_.motors().watchdog_trips();
   }
@@ -174,38 +177,57 @@ class VirtualRobot {
   std::mutex mu;
 
   // ---------------------------------------------------------------- the PC side
-  void connect(int64_t t_us) {
+  // Clients 0..kMaxPcClients-1 of lidarmap's ESP32 (one drives, the others observe);
+  // the thesis's program serves client 0 only.
+  size_t clients() const { return cfg_.framed ? fw::kMaxPcClients : 1; }
+  void check_client(size_t c) const {
+    if (c >= clients())
+      throw py::value_error("client must be 0.." + std::to_string(clients() - 1) +
+                            (cfg_.framed ? "" : " (the thesis's ESP32 program serves one client)"));
+  }
+  void connect(int64_t t_us, size_t c, const std::string& name) {
     now(t_us);
-    pc_out_.bytes.clear();
-    pc_out_.open = true;
-    if (cfg_.framed) bridge_.on_pc_connected(u32());
+    pc_out_[c].bytes.clear();
+    pc_out_[c].open = true;
+    if (cfg_.framed) bridge_.on_pc_connected(c, u32(), name.c_str());
     else thesis_.on_pc_connected();
+    if (!cfg_.framed) text_client_ = name;
     pump();
   }
-  void disconnect(int64_t t_us) {
+  void disconnect(int64_t t_us, size_t c) {
     now(t_us);
-    pc_out_.open = false;
-    pc_out_.bytes.clear();
-    if (cfg_.framed) bridge_.on_pc_disconnected(u32());
+    pc_out_[c].open = false;
+    pc_out_[c].bytes.clear();
+    if (cfg_.framed) bridge_.on_pc_disconnected(c, u32());
     else thesis_.on_pc_disconnected();
     pump();
   }
-  void receive(const uint8_t* d, size_t n, int64_t t_us) {
+  void receive(const uint8_t* d, size_t n, int64_t t_us, size_t c) {
     now(t_us);
     bytes_received_ += n;
     // one byte at a time through the UART, so that every command takes effect in order
     for (size_t i = 0; i < n; ++i) {
-      if (cfg_.framed) bridge_.on_pc_bytes(d + i, 1, u32());
+      if (cfg_.framed) bridge_.on_pc_bytes(c, d + i, 1, u32());
       else thesis_.on_pc_bytes(d + i, 1);
       pump();
     }
     tick();
   }
-  std::vector<uint8_t> take_output() {
+  std::vector<uint8_t> take_output(size_t c) {
     std::vector<uint8_t> out;
-    out.swap(pc_out_.bytes);
+    out.swap(pc_out_[c].bytes);
     return out;
   }
+  int free_slot() const {
+    if (cfg_.framed) return bridge_.free_slot();
+    return pc_out_[0].open ? -1 : 0;
+  }
+  std::string busy_line() const {
+    char line[160];
+    if (!cfg_.framed) return "BUSY robot held by " + (text_client_.empty() ? "another client" : text_client_) + "\r\n";
+    return std::string(line, bridge_.busy_line(line, sizeof line));
+  }
+  int driver() const { return cfg_.framed ? bridge_.driver() : (pc_out_[0].open ? 0 : -1); }
   std::vector<Motion> take_motion() {
     std::vector<Motion> out;
     out.swap(motion_);
@@ -305,6 +327,7 @@ class VirtualRobot {
     d["motion_commands"] = robot_.motors().commands();
     d["x4_packets"] = packets_sent_;
     d["bytes_received"] = bytes_received_;
+    d["observer_commands_refused"] = cfg_.framed ? bridge_.refused_commands() : 0;
     return d;
   }
   py::tuple output() const {
@@ -421,7 +444,9 @@ class VirtualRobot {
   }
 
   Config cfg_;
-  Queue pc_out_, esp_to_uno_, uno_to_esp_;
+  Queue pc_out_[fw::kMaxPcClients];
+  Queue esp_to_uno_, uno_to_esp_;
+  std::string text_client_;  // the thesis's program: who holds its one connection
   fw::Bridge bridge_;
   ThesisEsp32 thesis_;
   fw::Robot robot_;
@@ -491,31 +516,57 @@ void define_robot(py::module_& m) {
            py::arg("config"))
       .def(
           "connect",
-          [](VR& r, int64_t t) {
+          [](VR& r, int64_t t, size_t c, const std::string& name) {
+            r.check_client(c);
             py::gil_scoped_release g;
             std::lock_guard<std::mutex> l(r.mu);
-            r.connect(t);
+            r.connect(t, c, name);
           },
-          py::arg("time_us"), "A PC connected at this robot time.")
+          py::arg("time_us"), py::arg("client") = 0, py::arg("name") = "",
+          "A PC connected at this robot time in slot `client` (see free_slot); `name` (its address) is what "
+          "busy_line tells.")
       .def(
           "disconnect",
-          [](VR& r, int64_t t) {
+          [](VR& r, int64_t t, size_t c) {
+            r.check_client(c);
             py::gil_scoped_release g;
             std::lock_guard<std::mutex> l(r.mu);
-            r.disconnect(t);
+            r.disconnect(t, c);
           },
-          py::arg("time_us"), "The PC went away: the ESP32 stops the UNO.")
+          py::arg("time_us"), py::arg("client") = 0, "A PC went away: if it drove, the ESP32 stops the UNO.")
       .def(
           "receive",
-          [](VR& r, const py::buffer& data, int64_t t) {
+          [](VR& r, const py::buffer& data, int64_t t, size_t c) {
+            r.check_client(c);
             size_t n = 0;
             const uint8_t* p = buffer_bytes(data, &n);
             std::vector<uint8_t> copy(p, p + n);
             py::gil_scoped_release g;
             std::lock_guard<std::mutex> l(r.mu);
-            r.receive(copy.data(), copy.size(), t);
+            r.receive(copy.data(), copy.size(), t, c);
           },
-          py::arg("data"), py::arg("time_us"), "Bytes from the PC at this robot time.")
+          py::arg("data"), py::arg("time_us"), py::arg("client") = 0, "Bytes from a PC at this robot time.")
+      .def(
+          "free_slot",
+          [](VR& r) {
+            std::lock_guard<std::mutex> l(r.mu);
+            return r.free_slot();
+          },
+          "A free client slot for a new connection, or -1 when every one is taken.")
+      .def(
+          "busy_line",
+          [](VR& r) {
+            std::lock_guard<std::mutex> l(r.mu);
+            return py::bytes(r.busy_line());
+          },
+          "The line the ESP32 sends a connection it has no slot for (naming who drives).")
+      .def(
+          "driver",
+          [](VR& r) {
+            std::lock_guard<std::mutex> l(r.mu);
+            return r.driver();
+          },
+          "The client that drives, or -1.")
       .def(
           "calibrate",
           [](VR& r, const Arr<int16_t>& raw, int64_t start_us, int64_t period_us) {
@@ -548,16 +599,17 @@ void define_robot(py::module_& m) {
           "X4 angles clockwise, degrees, corrected (where each beam went).")
       .def(
           "take_output",
-          [](VR& r) {
+          [](VR& r, size_t c) {
+            r.check_client(c);
             std::vector<uint8_t> out;
             {
               py::gil_scoped_release g;
               std::lock_guard<std::mutex> l(r.mu);
-              out = r.take_output();
+              out = r.take_output(c);
             }
             return py::bytes(reinterpret_cast<const char*>(out.data()), out.size());
           },
-          "Bytes the ESP32 wrote to the PC since the last call.")
+          py::arg("client") = 0, "Bytes the ESP32 wrote to a PC since the last call.")
       .def(
           "take_motion",
           [](VR& r) {

@@ -290,7 +290,7 @@ bool decode_command_ack(const uint8_t* p, size_t len, CommandAckMsg* m) {
   m->acked_seq = load_u32(p);
   m->acked_type = p[4];
   m->result = p[5];
-  return m->result <= kAckInvalid;
+  return m->result <= kAckNotDriver;
 }
 
 size_t encode_ping(uint8_t* out, size_t cap, const PingMsg& m) {

@@ -10,12 +10,21 @@ from ._outbox import Streams
 from .text import x4_to_bearing
 
 
+#: The line a robot without a free client slot sends before it closes the connection.
+BUSY_PREFIX = b"BUSY "
+
+
 class Decoder:
     """RobotLink's reading side: bytes in, rows of the pending streams out."""
 
     def _receive(self, data: bytes, now: float) -> None:
         with self._lock:
             self._counts["bytes_received"] += len(data)
+            if self._fresh:  # the first bytes of a connection: a robot with no slot for us says so
+                self._fresh = False
+                if data.startswith(BUSY_PREFIX):
+                    self.refusal = data.split(b"\n", 1)[0].decode("ascii", errors="replace").strip()
+                    return  # the robot closes the connection
             if self._mode == "detect":
                 start = data.find(proto.SYNC[:1])  # text is ASCII: a 0xEB byte starts the frames
                 if start < 0:
@@ -89,5 +98,8 @@ class Decoder:
                     self._replayed = msg.acked_seq
             elif msg.result == "accepted":
                 self._replay_streak = 0
+                self._refused_as_observer = False
+            elif msg.result == "not_driver":
+                self._refused_as_observer = True
         else:
             self._counts["unexpected_messages"] += 1

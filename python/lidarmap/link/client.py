@@ -185,6 +185,7 @@ class RobotLink(Sender, Decoder):
         self._time_base: Optional[str] = None  # "host" or "robot": fixed by the first protocol settled
         self._replayed: Optional[int] = None   # seq of a command the robot refused as a replay
         self._replay_streak = 0                # replays since the last accepted command
+        self._refused_as_observer = False      # the last command was refused: another client drives
         self._last_reconnect_time: Optional[float] = None
 
     def _init_socket(self) -> None:
@@ -206,6 +207,8 @@ class RobotLink(Sender, Decoder):
         self._epoch_us = 0                   # added to the robot's clock after it restarted
         self._last_robot_us: Optional[int] = None
         self._check_epoch = False
+        self._fresh = False                  # no byte yet on this connection
+        self.refusal: Optional[str] = None   # the robot's BUSY line, when it had no slot for this link
         self._closing = threading.Event()
 
     # ---------------------------------------------------------------- public state
@@ -239,6 +242,17 @@ class RobotLink(Sender, Decoder):
     def status(self) -> Optional[proto.Status]:
         """The robot's last STATUS message (framed protocol), or None."""
         return self._status
+
+    @property
+    def observer(self) -> bool:
+        """True when the robot says another client drives it (framed protocol: the STATUS
+        flag, or a command refused as "not_driver"): this link gets the stream, its motion
+        commands are refused (a stop is obeyed). See also :attr:`refusal`, the robot's
+        BUSY line when it had no slot for this link at all."""
+        status = self._status
+        if status is not None and status.flags & proto.STATUS_OBSERVER:
+            return True
+        return self._refused_as_observer
 
     @property
     def last_reconnect_time(self) -> Optional[float]:
@@ -310,6 +324,7 @@ class RobotLink(Sender, Decoder):
             self._sock = sock
             self._connected_at = now
             self._check_epoch = True
+            self._fresh = True
             with self._lock:
                 self._frames = proto.FrameDecoder()
                 self._text = TextLineParser()

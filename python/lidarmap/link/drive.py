@@ -57,7 +57,12 @@ class KeyDriver:
         if self._last is None:
             return "none"
         code, t, sent = self._last
-        return f"{_NAMES[code]} ({code}) {self._clock() - t:.1f} s ago" + ("" if sent else ", not sent: disconnected")
+        text = f"{_NAMES[code]} ({code}) {self._clock() - t:.1f} s ago"
+        if not sent:
+            return text + ", not sent: disconnected"
+        if getattr(self.link, "observer", False):
+            return text + ", refused: another client drives the robot"
+        return text
 
 
 class TerminalKeys:

@@ -81,6 +81,8 @@ class LinkWatch:
         if connected is None:
             return None
         now = self._clock()
+        if getattr(self.source, "refusal", None):
+            connected = True  # closed by a robot that had no slot: said below, not a robot gone
         if not connected:
             if self._lost_at is None:
                 self._lost_at = now
@@ -90,6 +92,10 @@ class LinkWatch:
                 self.reason = f"the robot has been gone for {now - self._lost_at:.0f} s"
                 return "gone"
             return None
+        refusal = getattr(self.source, "refusal", None)
+        if refusal:
+            self.reason = f"the robot refused the connection: {refusal}"
+            return "busy"
         if self._lost_at is not None:
             self._status(f"reconnected after {now - self._lost_at:.1f} s")
             self._lost_at = None

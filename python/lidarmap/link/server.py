@@ -25,8 +25,13 @@ firmware's, once (``firmware/PROTOCOL.md``). Two ESP32 programs can be served:
 Both run lidarmap's UNO. The robot's clock is the simulator's; at ``rate`` r its watchdog
 is ``watchdog * r`` seconds of robot time, i.e. ``watchdog`` seconds of wall-clock time.
 
-**No client can take the robot down.** One client is served at a time (others wait in the
-backlog). Sockets are non-blocking: the simulator and the watchdog keep running whatever a
+**One driver, many observers** (the framed ESP32, the firmware's rule): up to four clients
+at once; the first to send a motion command drives, the others get the same stream and
+their motion commands are refused (COMMAND_ACK ``not_driver``; a stop is obeyed from
+anyone). A fifth connection gets one line, ``BUSY robot held by HOST:PORT ...``, and is
+closed. The thesis's text program serves one client; a second gets the BUSY line.
+
+**No client can take the robot down.** Sockets are non-blocking: the simulator and the watchdog keep running whatever a
 client does. Every error while serving a client ends that client's connection (logged),
 never the server. A client is dropped when it closes or resets, when its output has not
 drained for ``send_timeout`` seconds (2 by default: a client that stopped reading, a peer
@@ -99,10 +104,11 @@ class CommandLineParser:
 
 
 class _Client:
-    """One connection: its socket, what waits to be sent, and when it last made progress."""
+    """One connection: its slot in the firmware, its socket, what waits to be sent, and when
+    it last made progress."""
 
-    def __init__(self, sock: socket.socket, now: float):
-        self.sock = sock
+    def __init__(self, slot: int, sock: socket.socket, now: float, name: str):
+        self.slot, self.sock, self.name = slot, sock, name
         self.outbox = bytearray()
         self.last_progress = now  # wall-clock time output last drained (or the connection began)
 
@@ -154,11 +160,12 @@ class SimRobotServer:
         self._lock = threading.RLock()
         self._stopping = threading.Event()
         self._listener: Optional[socket.socket] = None
-        self._client: Optional[_Client] = None
+        self._clients: Dict[int, _Client] = {}  # by slot
         self._thread: Optional[threading.Thread] = None
         self._wall = 0.0  # wall-clock time the simulator was last advanced to
         self._counts: Dict[str, int] = {k: 0 for k in (
-            "clients", "bytes_sent", "dropped_clients", "client_errors", "stalled_clients", "server_errors")}
+            "clients", "bytes_sent", "dropped_clients", "client_errors", "stalled_clients", "server_errors",
+            "busy_refusals")}
 
     def _make_robot(self):
         p = self.sim.params
@@ -261,7 +268,19 @@ class SimRobotServer:
     @property
     def connected(self) -> bool:
         """A client is connected."""
-        return self._client is not None
+        return bool(self._clients)
+
+    @property
+    def clients(self) -> int:
+        """Clients connected now."""
+        return len(self._clients)
+
+    @property
+    def driver(self) -> Optional[str]:
+        """The address of the client that drives, or None."""
+        with self._lock:
+            c = self._clients.get(self._robot.driver())
+            return None if c is None else c.name
 
     def stats(self) -> Dict[str, int]:
         """Counters since start: clients served and dropped (stalled, after an error), bytes
@@ -275,10 +294,10 @@ class SimRobotServer:
             return c
 
     def drop_client(self) -> None:
-        """Close the current connection, as a Wi-Fi drop would."""
+        """Close every connection, as a Wi-Fi drop would."""
         with self._lock:
-            if self._client is not None:
-                self._drop("dropped by the server")
+            for client in list(self._clients.values()):
+                self._drop(client, "dropped by the server")
 
     # ---------------------------------------------------------------- loop
     def _run(self) -> None:
@@ -291,35 +310,34 @@ class SimRobotServer:
                     _log.exception("virtual robot: unexpected error")
                     with self._lock:
                         self._counts["server_errors"] += 1
-                        if self._client is not None:
-                            self._drop("server error")
+                        for client in list(self._clients.values()):
+                            self._drop(client, "server error")
                     time.sleep(self.tick)
         finally:
             with self._lock:
-                if self._client is not None:
-                    self._drop("server stopping")
+                for client in list(self._clients.values()):
+                    self._drop(client, "server stopping")
                 self._listener.close()
 
     def _cycle(self, next_tick: float) -> float:
-        client = self._client
-        readers = [client.sock] if client is not None else [self._listener]
-        writers = [client.sock] if client is not None and client.outbox else []
+        clients = list(self._clients.values())
+        readers = [self._listener] + [c.sock for c in clients]
+        writers = [c.sock for c in clients if c.outbox]
         try:
             ready, writable, _ = select.select(readers, writers, [], max(0.0, min(next_tick - time.monotonic(),
                                                                                  self.tick)))
-        except (OSError, ValueError):  # the client's socket was closed under us
+        except (OSError, ValueError):  # a client's socket was closed under us
             ready, writable = [], []
-        if client is None:
-            if ready:
-                self._accept()
-        else:
-            self._serve(client, bool(ready), bool(writable))
+        if self._listener in ready:
+            self._accept()
+        for client in clients:
+            self._serve(client, client.sock in ready, client.sock in writable)
         now = time.monotonic()
         if now >= next_tick:
             with self._lock:
                 self._advance()
-                if self._client is not None:
-                    self._flush(self._client)
+                for client in list(self._clients.values()):
+                    self._flush(client)
             next_tick = max(next_tick + self.tick, now - self.tick)
         return next_tick
 
@@ -334,28 +352,28 @@ class SimRobotServer:
                 except OSError:  # reset
                     data = b""
                 with self._lock:
-                    if self._client is client:
+                    if self._clients.get(client.slot) is client:
                         if data:
                             self._advance()
-                            self._robot.receive(data, self._robot_us())
+                            self._robot.receive(data, self._robot_us(), client.slot)
                             self._apply_motion()
                             self._collect_output()
                         elif data is not None:
-                            self._drop("closed by the client")
+                            self._drop(client, "closed by the client")
             if writable or client.outbox:
                 with self._lock:
-                    if self._client is client:
+                    if self._clients.get(client.slot) is client:
                         self._flush(client)
         except Exception:
             _log.exception("virtual robot: error while serving a client; it is dropped")
             with self._lock:
                 self._counts["client_errors"] += 1
-                if self._client is client:
-                    self._drop("error")
+                if self._clients.get(client.slot) is client:
+                    self._drop(client, "error")
 
     def _accept(self) -> None:
         try:
-            sock, _ = self._listener.accept()
+            sock, peer = self._listener.accept()
         except (BlockingIOError, InterruptedError):
             return
         except OSError as exc:  # e.g. out of file descriptors: the listener stays
@@ -368,21 +386,32 @@ class SimRobotServer:
         except OSError:
             sock.close()
             return
+        name = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) else str(peer)
         with self._lock:
+            slot = self._robot.free_slot()
+            if slot < 0:  # every slot taken: the firmware's BUSY line, then the connection closes
+                self._counts["busy_refusals"] += 1
+                try:
+                    sock.send(self._robot.busy_line())
+                    sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+                sock.close()
+                return
             self._advance()
-            self._client = _Client(sock, time.monotonic())
+            self._clients[slot] = _Client(slot, sock, time.monotonic(), name)
             self._counts["clients"] += 1
-            self._robot.connect(self._robot_us())
+            self._robot.connect(self._robot_us(), slot, name)
             self._apply_motion()
             self._collect_output()
 
-    def _drop(self, why: str) -> None:
-        """The client is gone: the ESP32 stops the motors at once (PROTOCOL.md)."""
-        client, self._client = self._client, None
-        if client is None:
+    def _drop(self, client: _Client, why: str) -> None:
+        """A client is gone: if it drove, the ESP32 stops the motors at once (PROTOCOL.md)."""
+        if self._clients.get(client.slot) is not client:
             return
+        del self._clients[client.slot]
         self._counts["dropped_clients"] += 1
-        _log.debug("virtual robot: client dropped (%s)", why)
+        _log.debug("virtual robot: client %s dropped (%s)", client.name, why)
         try:
             client.sock.shutdown(socket.SHUT_RDWR)  # the FIN goes now
         except OSError:
@@ -391,18 +420,18 @@ class SimRobotServer:
             client.sock.close()
         except OSError:
             pass
-        self._robot.disconnect(self._robot_us())
+        self._robot.disconnect(self._robot_us(), client.slot)
         self._apply_motion()
 
     def _collect_output(self) -> None:
-        data = self._robot.take_output()
-        client = self._client
-        if not data or client is None:
-            return
-        client.outbox += data
-        if len(client.outbox) > MAX_OUTBOX:
-            self._counts["stalled_clients"] += 1
-            self._drop(f"more than {MAX_OUTBOX} bytes waiting")
+        for client in list(self._clients.values()):
+            data = self._robot.take_output(client.slot)
+            if not data:
+                continue
+            client.outbox += data
+            if len(client.outbox) > MAX_OUTBOX:
+                self._counts["stalled_clients"] += 1
+                self._drop(client, f"more than {MAX_OUTBOX} bytes waiting")
 
     def _flush(self, client: _Client) -> None:
         now = time.monotonic()
@@ -412,7 +441,7 @@ class SimRobotServer:
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
-                self._drop("send failed")
+                self._drop(client, "send failed")
                 return
             if n <= 0:
                 break
@@ -423,7 +452,7 @@ class SimRobotServer:
             client.last_progress = now
         elif now - client.last_progress > self.send_timeout:
             self._counts["stalled_clients"] += 1
-            self._drop(f"output blocked for {self.send_timeout:g} s")
+            self._drop(client, f"output blocked for {self.send_timeout:g} s")
 
     # ---------------------------------------------------------------- the robot
     def _robot_us(self) -> int:

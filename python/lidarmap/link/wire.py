@@ -28,7 +28,7 @@ __all__ = [
     "LidarSamples", "MESSAGE_TYPES", "MAX_PAYLOAD", "MAX_SAMPLES_PER_BATCH", "Message", "Ping", "Pong",
     "PROTOCOL_VERSION", "SYNC", "Status", "VelocityCommand", "ACK_RESULTS", "FRAME_OVERHEAD", "MAX_FRAME_SIZE",
     "MAX_KEY_SIZE", "ROBOT", "TAG_SIZE", "STATUS_WATCHDOG_TRIPPED", "STATUS_KEY_REQUIRED", "STATUS_LIDAR_OK",
-    "STATUS_GYRO_OK", "STATUS_GYRO_CALIBRATING",
+    "STATUS_GYRO_OK", "STATUS_GYRO_CALIBRATING", "STATUS_OBSERVER",
     "encode_command_ack", "encode_discrete_command", "encode_encoders", "encode_gyro", "encode_heartbeat",
     "encode_lidar_samples", "encode_ping", "encode_pong", "encode_status", "encode_velocity_command",
 ]
@@ -46,6 +46,7 @@ STATUS_KEY_REQUIRED: int = _core.PROTOCOL_STATUS_FLAGS["KEY_REQUIRED"]
 STATUS_LIDAR_OK: int = _core.PROTOCOL_STATUS_FLAGS["LIDAR_OK"]
 STATUS_GYRO_OK: int = _core.PROTOCOL_STATUS_FLAGS["GYRO_OK"]
 STATUS_GYRO_CALIBRATING: int = _core.PROTOCOL_STATUS_FLAGS["GYRO_CALIBRATING"]
+STATUS_OBSERVER: int = _core.PROTOCOL_STATUS_FLAGS["OBSERVER"]
 #: Bytes of a frame besides its payload (header and CRC), and the longest frame.
 FRAME_OVERHEAD: int = _core.PROTOCOL_FRAME_OVERHEAD
 MAX_FRAME_SIZE: int = _core.PROTOCOL_MAX_FRAME_SIZE

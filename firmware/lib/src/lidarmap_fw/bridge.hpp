@@ -1,7 +1,12 @@
 #pragma once
-// The ESP32's whole behaviour, host-testable: the X4 and the gyro in, the PC (TCP) and the UNO
-// (UART) on either side. It speaks the thesis's text protocol until the PC sends a valid frame,
-// then lidarmap's framed protocol on that connection (PROTOCOL.md, "Which protocol").
+// The ESP32's whole behaviour, host-testable: the X4 and the gyro in, the PCs (TCP) and the UNO
+// (UART) on either side. It speaks the thesis's text protocol to a client until that client
+// sends a valid frame, then lidarmap's framed protocol on that connection (PROTOCOL.md, "Which
+// protocol"). Up to kMaxPcClients clients at once: one drives (the first to send a motion
+// command while nobody drives), the others observe -- they get the stream, their motion
+// commands and heartbeats are refused (COMMAND_ACK "not driver"; a stop is obeyed from
+// anyone). A client beyond the last slot is refused with busy_line() (PROTOCOL.md, "Several
+// clients").
 #include <stddef.h>
 #include <stdint.h>
 
@@ -26,56 +31,91 @@ struct BridgeParams {
 };
 BridgeParams default_bridge_params();
 
+const size_t kMaxPcClients = 4;
+const size_t kMaxClientName = 48;  // bytes of a client's name (its address), NUL included
+
 class Bridge : private X4Sink, private FrameSink {
  public:
+  // `pc` is client 0's output; set_pc_sink() gives the others theirs.
   Bridge(const BridgeParams& params, ByteSink& pc, ByteSink& uno);
-  // A new PC connection starts in text mode; a lost one stops the motors.
-  void on_pc_connected(uint32_t now_us);
-  void on_pc_disconnected(uint32_t now_us);
-  void on_pc_bytes(const uint8_t* data, size_t n, uint32_t now_us);
+  void set_pc_sink(size_t client, ByteSink& sink);
+  // A new connection in slot `client` (0..kMaxPcClients-1) starts in text mode; `name` (its
+  // address, may be null) is what busy_line() tells. A lost driver stops the motors.
+  void on_pc_connected(size_t client, uint32_t now_us, const char* name = nullptr);
+  void on_pc_disconnected(size_t client, uint32_t now_us);
+  void on_pc_bytes(size_t client, const uint8_t* data, size_t n, uint32_t now_us);
+  // The single-client calls of the first version: client 0.
+  void on_pc_connected(uint32_t now_us) { on_pc_connected(0, now_us); }
+  void on_pc_disconnected(uint32_t now_us) { on_pc_disconnected(0, now_us); }
+  void on_pc_bytes(const uint8_t* data, size_t n, uint32_t now_us) { on_pc_bytes(0, data, n, now_us); }
+  // A free slot for a new connection, or -1 when every one is taken.
+  int free_slot() const;
+  // The line a client gets when no slot is free ("BUSY ...\r\n", naming the driver); its length.
+  size_t busy_line(char* out, size_t cap) const;
+  // The client that drives (-1: nobody does).
+  int driver() const { return driver_; }
+  bool connected(size_t client) const { return client < kMaxPcClients && clients_[client].connected; }
   void on_uno_bytes(const uint8_t* data, size_t n, uint32_t now_us);
   void on_lidar_bytes(const uint8_t* data, size_t n, uint32_t now_us);
   // One GYRO_ZOUT reading: the first 5000 calibrate the bias, the rest integrate the yaw.
   void on_gyro_raw(int16_t raw, uint32_t now_us);
   void tick(uint32_t now_us);
 
-  bool framed() const { return framed_; }
+  bool framed() const { return clients_[0].framed; }
+  bool framed(size_t client) const { return client < kMaxPcClients && clients_[client].framed; }
+  uint32_t refused_commands() const { return refused_commands_; }
   bool motion_active() const { return motion_active_; }
   uint32_t watchdog_trips() const { return watchdog_trips_; }
   const GyroIntegrator& gyro() const { return gyro_; }
   const X4Decoder& lidar() const { return x4_; }
-  const FrameDecoderStats& pc_frame_stats() const { return pc_decoder_.stats(); }
+  const FrameDecoderStats& pc_frame_stats() const { return clients_[0].decoder.stats(); }
   uint32_t pc_text_commands() const { return text_commands_; }
   uint32_t pings() const { return pings_; }
 
  private:
   struct PcFrames : FrameSink {
     Bridge* self;
-    void on_frame(const FrameView& f) { self->on_pc_frame(f); }
+    size_t client;
+    void on_frame(const FrameView& f) { self->on_pc_frame(client, f); }
+  };
+  struct Client {
+    Client() : input(decoder, frames) {}
+    ByteSink* sink = nullptr;
+    bool connected = false;
+    bool framed = false;
+    FrameDecoderWithBuffer<128> decoder;
+    PcFrames frames;
+    CommandInput input;
+    char name[kMaxClientName] = {0};
   };
   void on_packet(const X4Packet& p);
   void on_frame(const FrameView& f);  // from the UNO
-  void on_pc_frame(const FrameView& f);
-  void send_pc(uint8_t type, const uint8_t* payload, size_t n);
+  void on_pc_frame(size_t client, const FrameView& f);
+  void on_motion_frame(size_t client, const FrameView& f);
+  bool may_drive(size_t client, bool stop);
+  void refuse(size_t client, const FrameView& f);
+  // A frame to one client (client < kMaxPcClients) or to every framed client (kMaxPcClients).
+  void send_pc(uint8_t type, const uint8_t* payload, size_t n, size_t client = kMaxPcClients);
+  void write_framed(const uint8_t* frame, size_t size, size_t client);
+  bool any_framed() const;
   void stop_uno();
   void motion(bool moving, uint8_t command);
   void flush_lidar();
 
   BridgeParams p_;
-  ByteSink& pc_;
   ByteSink& uno_;
   X4Decoder x4_;
-  FrameDecoderWithBuffer<128> pc_decoder_;
+  Client clients_[kMaxPcClients];
   FrameDecoderWithBuffer<64> uno_decoder_;
-  PcFrames pc_sink_;
-  CommandInput pc_input_;
+  int driver_;
+  size_t last_commander_;  // the client whose command went to the UNO last (its acks go back to it)
+  uint32_t refused_commands_;
   GyroCalibrator calibrator_;
   GyroIntegrator gyro_;
   Watchdog watchdog_;
   Clock64 clock_;
   uint32_t now_us_;
   uint32_t seq_;
-  bool framed_;
   bool motion_active_;
   uint8_t command_;
   uint32_t watchdog_trips_;

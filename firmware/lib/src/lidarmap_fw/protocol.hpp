@@ -159,6 +159,7 @@ const uint8_t kStatusKeyRequired = 0x02;
 const uint8_t kStatusLidarOk = 0x04;
 const uint8_t kStatusGyroOk = 0x08;
 const uint8_t kStatusGyroCalibrating = 0x10;
+const uint8_t kStatusObserver = 0x20;  // to this client: another client drives the robot
 struct StatusMsg {
   uint8_t command;              // active discrete command 0..4, 0xFF for a (v, w) command
   uint8_t flags;                // kStatus* bits
@@ -200,7 +201,8 @@ enum AckResult {
   kAckMissingTag = 1,
   kAckBadTag = 2,
   kAckReplay = 3,
-  kAckInvalid = 4
+  kAckInvalid = 4,
+  kAckNotDriver = 5  // the sender is an observer: another client drives the robot
 };
 struct CommandAckMsg {
   uint32_t acked_seq;
