@@ -69,7 +69,10 @@ def _write_obstacles(run, out: Path) -> Optional[float]:
 def _finish(run, out: Path, title: str, t0: float) -> None:
     from .accuracy.metrics import trajectory_ate
 
+    from .mapping.session import save_session
+
     files = run.mapper.save(out, groundtruth=run.groundtruth, title=title)
+    files["session"] = save_session(run.mapper, out)  # for --continue and localisation later
     m = run.mapper
     print(f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
           f"wall {time.perf_counter() - t0:.2f} s")
@@ -165,7 +168,8 @@ def cmd_replay(args) -> int:
     if not is_rosbag(args.log):  # a ROS 2 bag is a directory
         open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
     _check_viewer(args)
-    config = _config(args)
+    # --continue: the session's own configuration, unless --config says otherwise
+    config = None if args.continue_from and not args.config and not args.scan_only else _config(args)
     limits = {k: v for k, v in (("max_total_bytes", args.max_log_bytes), ("max_line_bytes", args.max_line_bytes),
                                 ("max_chunk_bytes", args.max_chunk_bytes)) if v is not None}
     t0 = time.perf_counter()
@@ -174,7 +178,7 @@ def cmd_replay(args) -> int:
     with warnings.catch_warnings(record=True) as caught, read_limits(**limits), salvaging(args.salvage):
         warnings.simplefilter("always", RuntimeWarning)
         run = replay(args.log, config=config, format=args.format, max_scans=args.max_scans, progress=True,
-                     scan_period=args.scan_period, topics=topics_of(args))
+                     scan_period=args.scan_period, topics=topics_of(args), continue_from=args.continue_from)
     for w in caught:  # what was skipped or repaired in the log, one line each
         if issubclass(w.category, RuntimeWarning):
             print(f"lidarmap replay: warning: {w.message}", file=sys.stderr)
@@ -237,6 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-chunk-bytes", type=_size, metavar="SIZE",
                    help="largest chunk of a lidarmap log, e.g. 1G (default: 512M)")
     p.add_argument("--scan-only", action="store_true", help="ignore the log's odometry: motion from matching alone")
+    p.add_argument("--continue", dest="continue_from", metavar="DIR",
+                   help="extend the session saved in DIR (session.lmsession, written beside map.* by every "
+                        "command) from its last pose; loops between the old and the new part close")
     p.add_argument("--scan-period", type=float, metavar="S",
                    help="seconds between scans, used when the log's stamps are unusable (default: from the log, else 0.1)")
     _add_mapping_options(p, "out/replay")

@@ -71,6 +71,8 @@ def add_link_commands(subparsers) -> None:
     p.add_argument("--config", type=Path, metavar="FILE", help="mapper configuration YAML (instead of --preset)")
     p.add_argument("--no-window", action="store_true",
                    help="do not show the map while it grows (the keys are then read from the terminal)")
+    p.add_argument("--continue", dest="continue_from", type=Path, metavar="DIR",
+                   help="extend the session saved in DIR (session.lmsession) from its last pose")
     p.add_argument("--give-up", type=_positive, default=30.0, metavar="S",
                    help="when the robot goes away, reconnect for S seconds, then save and exit (default 30)")
     p.add_argument("--viewer", choices=["matplotlib", "rerun"], default="matplotlib",
@@ -182,7 +184,16 @@ def run_command(args) -> int:
             where = args.serial
     except (ImportError, OSError, ValueError) as exc:  # no robot, a missing port, an existing --record file
         return _fail("run", exc)
-    mapper = Mapper(cfg, start=(0.0, 0.0, 0.0))
+    try:
+        if args.continue_from is not None:
+            from ..mapping.session import load_session
+
+            mapper = load_session(args.continue_from, cfg if args.config else None)
+        else:
+            mapper = Mapper(cfg, start=(0.0, 0.0, 0.0))
+    except (OSError, ValueError) as exc:
+        source.close()
+        return _fail("run", exc)
     try:
         summary = _map(args, source, mapper, where)
     finally:
@@ -225,8 +236,11 @@ def _finish_run(args, source, mapper, summary, where: str) -> int:
         why = summary["reason"] or f"no LiDAR revolution from {where} in {summary['seconds']:.1f} s"
         err = RobotUnreachable if summary["ended"] == "gone" else LinkError
         return _fail("run", err(f"nothing to map: {why}" + (f"; recorded to {args.record}" if args.record else "")))
+    from ..mapping.session import save_session
+
     args.out.mkdir(parents=True, exist_ok=True)
     mapper.save(args.out)
+    save_session(mapper, args.out)
     if args.viewer == "rerun" or args.save_rrd:
         from ..mapping.pipeline import MappingRun
         from ..viz.rerun import log_run

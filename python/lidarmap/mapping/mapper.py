@@ -502,6 +502,13 @@ class Mapper:
             self.grid = grid
         return res
 
+    @classmethod
+    def load_session(cls, path: Union[str, Path], config: Optional[MapperConfig] = None) -> "Mapper":
+        """A mapper that continues a saved session (:func:`lidarmap.mapping.session.load_session`)."""
+        from .session import load_session
+
+        return load_session(path, config)
+
     def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "") -> Dict[str, Path]:
         """Write the map and trajectories to ``out_dir`` (:func:`lidarmap.io.outputs.save_run`).
 

@@ -117,9 +117,19 @@ def adapt_to_sensor(config: MapperConfig, sensor) -> MapperConfig:
     return dataclasses.replace(config, scan=scan, grid=grid)
 
 
+def _mapper(start, cfg: MapperConfig, session, config_given: bool) -> Mapper:
+    """A new mapper at ``start``, or the saved session's continued (:func:`~lidarmap.mapping.session.load_session`)."""
+    if session is None:
+        return Mapper(cfg, start=start)
+    from .session import load_session
+
+    return load_session(session, cfg if config_given else None)
+
+
 def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, format: Optional[str] = None,
            adapt: bool = True, max_scans: Optional[int] = None, progress: bool = False,
-           scan_period: Optional[float] = None, topics: Optional[Dict[str, Optional[str]]] = None) -> MappingRun:
+           scan_period: Optional[float] = None, topics: Optional[Dict[str, Optional[str]]] = None,
+           continue_from: Union[None, str, Path] = None) -> MappingRun:
     """Map a recorded log: lidarmap's own (sample streams) or any :mod:`lidarmap.io` format.
 
     ``adapt``: for scan-level logs, take the range limits from the log's sensor and use a
@@ -134,6 +144,10 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
 
     A ROS 1 bag or ROS 2 bag directory (extra ``ros``) is mapped by
     :func:`lidarmap.mapping.bag_replay.replay_bag`; ``topics`` picks its topics and frames.
+
+    ``continue_from``: a saved session (a folder with ``session.lmsession``): the log extends
+    it, from the session's last pose, with the session's configuration unless ``config`` is
+    given (:mod:`lidarmap.mapping.session`).
     """
     import time
 
@@ -157,7 +171,7 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
 
         rec = read_recording(p)
         start = rec.meta.get("start", (0.0, 0.0, 0.0))
-        mapper = Mapper(cfg, start=start)
+        mapper = _mapper(start, cfg, continue_from, config is not None)
         feed_recording(mapper, rec, progress=progress)
         mapper.close_loops()
         return MappingRun(mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration,
@@ -166,7 +180,7 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
 
     log = read_scans(p, format)
     read_s = time.perf_counter() - t0
-    if adapt:
+    if adapt and (continue_from is None or config is not None):
         cfg = adapt_to_sensor(cfg, log.sensor)
     n = len(log) if max_scans is None else min(len(log), int(max_scans))
     start = (0.0, 0.0, 0.0)
@@ -174,7 +188,7 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
         start = tuple(log.reference_poses[0])
     elif log.odometry is not None:
         start = tuple(log.odometry[0])
-    mapper = Mapper(cfg, start=start)
+    mapper = _mapper(start, cfg, continue_from, config is not None)
     it = range(n)
     if progress:
         from tqdm import tqdm
