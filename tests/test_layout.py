@@ -37,7 +37,7 @@ OLD_TO_NEW = {
     "correlative": "core.correlative",
 }
 
-COMMANDS = ["demo", "replay", "eval", "export-bag", "run", "teleop", "sim-robot", "figures", "tune"]
+COMMANDS = ["demo", "replay", "localize", "eval", "export-bag", "run", "teleop", "sim-robot", "figures", "tune"]
 
 
 def test_the_alias_table_is_the_one_tested_here():

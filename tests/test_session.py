@@ -104,3 +104,27 @@ def test_replay_saves_a_session_and_continue_extends_it(office, tmp_path, capsys
 
 def test_the_module_example_runs():
     assert doctest.testmod(session_module).failed == 0
+
+
+def test_the_localizer_finds_itself_in_a_saved_map_without_a_start(office, tmp_path):
+    from lidarmap.mapping.localize import Localizer
+
+    sc, rec = office
+    m = Mapper(start=sc.start)
+    feed_recording(m, rec)
+    m.close_loops()
+    save_session(m, tmp_path)
+    second = sc.run(seed=1)
+    t0 = second.start_time + 40.0  # the second run joined anywhere: its start is not given
+    loc = Localizer(tmp_path)
+    grid_before = loc.grid.log_odds.copy()
+    feed_recording(loc, second.between(t0, t0 + 6.0))
+    assert loc.located and loc.global_searches >= 1
+    np.testing.assert_array_equal(loc.grid.log_odds, grid_before)  # the map is not updated
+    assert len(loc.keyframes) == 0
+    t, x, y, th = loc.corrected[-1]
+    i = np.searchsorted(second.truth.t, t)
+    err = np.hypot(x - second.truth.x[i], y - second.truth.y[i])
+    assert err < 0.15, f"{err:.3f} m from the truth"  # the map's own frame is off by about 5 cm
+    assert abs(np.angle(np.exp(1j * (th - second.truth.theta[i])))) < np.radians(3.0)
+    assert main(["localize", "--map", str(tmp_path), "--out", str(tmp_path / "loc")]) == 2  # no log

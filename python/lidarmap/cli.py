@@ -3,11 +3,12 @@
     lidarmap demo [--scenario thesis-b] [--seed 0] [--preset default] [--config FILE] [--out DIR] [--no-window]
     lidarmap replay LOG|BAG [--format F] [--scan-topic T] [--odom-topic T] [--imu-topic T] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
                     [--salvage] [--max-log-bytes SIZE] [--max-line-bytes SIZE] [--max-chunk-bytes SIZE]
+    lidarmap localize (LOG | --connect HOST:PORT) --map DIR [--start X Y THETA] [--out DIR]
     lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE] [--no-align] [--delta D] [--delta-unit f|m]
                   [--all-pairs] [--t-max-diff S]
     lidarmap export-bag OUT [--scenario NAME | --log FILE.lmlog] [--storage sqlite3|mcap] [--inputs-only]
 
-Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, ``export-bag``
+Every command is registered here, in this order: ``demo``, ``replay``, ``localize``, ``eval``, ``export-bag``
 (:mod:`lidarmap.io.bag_cli`), the robot
 link's ``run``, ``teleop`` and ``sim-robot`` (their options from :mod:`lidarmap.link.cli`),
 and the thesis's ``figures`` and ``tune`` (options from :mod:`lidarmap.thesis.figures` and
@@ -201,6 +202,41 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def cmd_localize(args) -> int:
+    """``lidarmap localize``: localisation only in a saved map, from a log or the robot."""
+    from .accuracy.metrics import write_tum
+    from .mapping.localize import Localizer
+    from .mapping.pipeline import feed_recording
+
+    if (args.log is None) == (args.connect is None):
+        raise ValueError("give a log or --connect HOST:PORT (one of them)")
+    start = None if args.start is None else tuple(args.start)
+    loc = Localizer(args.map, start=start)
+    t0 = time.perf_counter()
+    if args.connect is not None:
+        from .link.cli import _parse_connect
+        from .link.client import RobotLink
+        from .link.live import map_live
+
+        host, port = _parse_connect(args.connect)
+        summary = map_live(RobotLink(host, port), loc, duration=args.duration)
+        seconds = summary["seconds"]
+    else:
+        from .io.lmlog import read_log
+
+        rec = read_log(args.log)
+        feed_recording(loc, rec)
+        seconds = rec.duration
+    wall = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_tum(out / "trajectory_localized.tum", loc.corrected)
+    print(f"localize: {'located' if loc.located else 'NOT located'} in {args.map} after {loc.global_searches} "
+          f"global search(es); {len(loc.corrected)} poses, {seconds:.1f} s of data in {wall:.2f} s; "
+          f"wrote trajectory_localized.tum in {out}")
+    return 0 if loc.located else 1
+
+
 def cmd_eval(args) -> int:
     from .accuracy.metrics import evaluate
 
@@ -251,6 +287,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_topic_options(p)
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("localize", help="localisation only in a saved map (no map update), from a log or the robot",
+                       description="Track the robot in the map saved in --map (its session.lmsession) from a "
+                                   "lidarmap log or the robot's link; without --start the pose is found by a global "
+                                   "correlative search over the whole map.")
+    p.add_argument("log", nargs="?", help="a lidarmap log (or --connect)")
+    p.add_argument("--map", required=True, help="an output folder of lidarmap holding session.lmsession")
+    p.add_argument("--connect", metavar="HOST:PORT", help="the robot's address instead of a log")
+    p.add_argument("--duration", type=float, metavar="S", help="with --connect: stop after S seconds")
+    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "THETA"),
+                   help="the known start in the map (m, m, rad); default: unknown, searched globally")
+    p.add_argument("--out", default="out/localize", help="output directory (default: %(default)s)")
+    p.set_defaults(func=cmd_localize)
 
     p = sub.add_parser("eval", help="evaluate a TUM trajectory (ATE/RPE, Kummerle relations)")
     p.add_argument("trajectory", help="TUM file, e.g. trajectory_corrected.tum")

@@ -38,6 +38,13 @@ def _port(text: str) -> int:
     return value
 
 
+def _parse_connect(text: str):
+    """``HOST:PORT`` -> (host, port); ValueError naming what is wrong."""
+    from .client import parse_address
+
+    return parse_address(text)
+
+
 def _address(text: str):
     from .client import parse_address
 

@@ -1,0 +1,129 @@
+"""Localisation only, in a saved map: the mapper's tracking without its map updates.
+
+:class:`Localizer` loads a session (:mod:`lidarmap.mapping.session`): every keyframe's scan
+and views, placed in the map frame, become one fixed local map that ICP tracks against;
+nothing is added to it and the occupancy grid is not updated. From a known start it tracks
+at once; from none (``start=None``) it first relocalises globally: each revolution is
+matched over the whole map, every heading, with the branch-and-bound correlative matcher
+(:class:`lidarmap.core.correlative.CorrelativeMatcher`), until a match scores at least
+``min_score``; then the filter restarts there and tracking goes on. Feed it as a mapper
+(:meth:`feed`, :meth:`add_scan`); :attr:`located` says whether it has found itself and
+:attr:`corrected` is the trajectory in the map's frame.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Optional, Union
+
+import numpy as np
+
+from .. import _core
+from ..config import MapperConfig
+from ..core.correlative import CorrelativeMatcher
+from ..core.icp import IcpMatcher
+from ..core.se2 import pose_to_matrix
+from .matching import LocalMap
+from .session import SESSION_FILE, _read, _unragged, ContinuedMapper
+
+__all__ = ["Localizer"]
+
+
+class _FixedMap(LocalMap):
+    """The whole saved map as the local map: never a new keyframe."""
+
+    def __init__(self, cfg, points: np.ndarray):
+        super().__init__(cfg)
+        self.points = _core.voxel_downsample(np.ascontiguousarray(points), cfg.voxel)
+        self.matcher = IcpMatcher(self.points)
+        self.pose = np.zeros(3)
+
+    def wants(self, pose, trusted: bool = True) -> bool:
+        return False
+
+    def add(self, pose, pts) -> None:  # the map stays as it was saved
+        return
+
+
+class _ReadOnlyGrid:
+    """The saved map's grid, shown but never updated."""
+
+    def __init__(self, grid):
+        self._grid = grid
+
+    def insert(self, pose, points) -> None:
+        return
+
+    def __getattr__(self, name):
+        return getattr(self._grid, name)
+
+
+def _map_points(d) -> np.ndarray:
+    """Every keyframe scan and view of a session, in the map frame (M, 2)."""
+    parts = []
+    for pose, pts in zip(d["keyframe_poses"], _unragged(d, "keyframe_scans")):
+        parts.append(_core.transform_points(pose_to_matrix(pose), np.ascontiguousarray(pts)))
+    for pose, pts in zip(d["view_poses"], _unragged(d, "view_points")):
+        parts.append(_core.transform_points(pose_to_matrix(pose), np.ascontiguousarray(pts)))
+    return np.concatenate(parts) if parts else np.empty((0, 2))
+
+
+class Localizer(ContinuedMapper):
+    """Track the robot in a saved map (see the module's text).
+
+    Parameters
+    ----------
+    session : a folder holding ``session.lmsession`` (any lidarmap output folder) or the file.
+    start : the robot's pose in the map (x m, y m, theta rad), or None: unknown, found by
+        the global search.
+    config : the session's configuration by default (loop closure is always off here).
+    min_score : the correlative score (mean likelihood of the scan's points, 0-1) a global
+        match needs to be taken.
+    """
+
+    def __init__(self, session: Union[str, Path], *, start=None, config: Optional[MapperConfig] = None,
+                 min_score: float = 0.6):
+        p = Path(session)
+        if p.is_dir():
+            p = p / SESSION_FILE
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no session file (lidarmap saves one as {SESSION_FILE} beside map.*)")
+        head, d = _read(p)
+        if config is None:
+            import yaml
+
+            config = MapperConfig.from_dict(yaml.safe_load(head["config"]), where=f"{p}: config")
+        config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, enabled=False))
+        points = _map_points(d)
+        if not len(points):
+            raise ValueError(f"{p}: the session holds no map points to localise in")
+        super().__init__(config, start=(0.0, 0.0, 0.0) if start is None else start)
+        self.located = start is not None
+        self.min_score = float(min_score)
+        self.local_map = _FixedMap(config.icp, points)
+        saved = self._new_grid()
+        for pose, pts in zip(d["view_poses"], _unragged(d, "view_points")):
+            saved.insert(pose, pts)
+        self.grid = _ReadOnlyGrid(saved)
+        self._global = CorrelativeMatcher(points, resolution=max(config.grid.resolution, 0.05))
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        self._centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
+        self._half = float(max(hi - lo)) / 2 + 0.5
+        self.global_searches = 0
+
+    def _scan_to_map(self, pts: np.ndarray, t: float) -> bool:
+        if not self.located:
+            if len(pts) < self.config.scan.min_points:
+                return False
+            self.global_searches += 1
+            r = self._global.match(pts, self._centre, self._half, np.pi, min_score=self.min_score)
+            if not r.found:
+                return False
+            self.ekf.reset(r.pose, np.diag([0.05, 0.05, 0.02]) ** 2)
+            self._dead_reckoning = np.asarray(r.pose, dtype=np.float64).copy()
+            # the gyro's heading from here on: the found one, plus the yaw turned since
+            self.start = np.array([self.start[0], self.start[1], r.pose[2]])
+            yaw = self.motion.gyro_yaw_at(t)
+            self._yaw0 = yaw if yaw is not None else self._yaw0
+            self.located = True
+        return super()._scan_to_map(pts, t)
