@@ -286,6 +286,8 @@ def teleop_command(args) -> int:
             screen.addstr(1, 0, "arrows: drive   Esc/space: stop   q: quit")
             screen.addstr(3, 0, f"last command {code if code is not None else '-'}   samples {s['lidar_samples']}   "
                                 f"dropped bytes {s['dropped_bytes']}   reconnects {s['reconnects']}")
+            if link.observer or link.refusal:
+                screen.addstr(4, 0, link.refusal or "read-only: another client drives the robot (commands refused)")
             screen.refresh()
 
         show(None, None)

@@ -15,9 +15,10 @@ framed mode through the clock offset measured with PING/PONG). Every chunk also 
 ``received`` row: when the link handed it on (the link's clock) and its rows per stream,
 so that a recording replays in the chunks the live run had.
 
-The class is in three parts: this module (options, state, connection and the background
-thread), :mod:`lidarmap.link._send` (commands, heartbeats, pings) and
-:mod:`lidarmap.link._decode` (bytes to rows, the robot's clock).
+The class is in four parts: this module (options, state, the background thread),
+:mod:`lidarmap.link._connection` (connecting, the protocol, dropping),
+:mod:`lidarmap.link._send` (commands, heartbeats, pings) and :mod:`lidarmap.link._decode`
+(bytes to rows, the robot's clock).
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ from . import wire as proto
 from ..core._validate import positive
 from ..errors import RobotUnreachable
 from ..io.recording import Commands, Recording
+from ._connection import Connection
 from ._decode import Decoder
 from ._outbox import PUBLISH_INTERVAL, Outbox, Streams
 from ._send import HEARTBEAT_INTERVAL, LinkClosed, Sender, initial_seq, key_bytes
@@ -81,7 +83,7 @@ def _backoff(backoff) -> Tuple[float, float]:
     return b0, b1
 
 
-class RobotLink(Sender, Decoder):
+class RobotLink(Connection, Sender, Decoder):
     """A connection to the robot (or to ``lidarmap sim-robot``) over TCP.
 
     Parameters
@@ -315,76 +317,6 @@ class RobotLink(Sender, Decoder):
         return Commands(t=t + shift, code=code, v=v, omega=omega)
 
     # ---------------------------------------------------------------- connection
-    def _connect(self) -> None:
-        sock = socket.create_connection((self.host, self.port), timeout=self._connect_timeout)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.settimeout(2.0)  # a robot that stops reading makes sendall fail instead of hang
-        now = self.time()
-        with self._send_lock:
-            self._sock = sock
-            self._connected_at = now
-            self._check_epoch = True
-            self._fresh = True
-            with self._lock:
-                self._frames = proto.FrameDecoder()
-                self._text = TextLineParser()
-                self._counts["connections"] += 1
-                self._pongs.clear()  # a new connection may be a rebooted robot
-                if self._dropped_at is not None:
-                    self._last_reconnect_time = now - self._dropped_at
-            self._settled.clear()
-            if self.requested_protocol == "text" or self._time_base == "host":
-                self._settle("text")
-            else:
-                if self.requested_protocol == "framed":
-                    self._settle("framed")
-                else:
-                    self._mode = "detect"
-                self._ping(first=True)
-
-    def _settle(self, mode: str) -> None:
-        self._mode = mode
-        with self._lock:
-            if self._time_base is None:
-                self._time_base = "host" if mode == "text" else "robot"
-            held = self._provisional
-            self._provisional = Streams()
-            if mode == "text":
-                self._pending.lidar += held.lidar
-                self._pending.gyro += held.gyro
-            else:  # lines lidarmap's ESP32 sent before it switched: host-clock times, discarded
-                self._counts["discarded_text_lines"] += held.samples()
-        self._settled.set()
-
-    def _drop_connection(self) -> None:
-        """The robot is gone: count what was cut, record the stop its watchdog makes."""
-        now = self.time()
-        with self._send_lock:
-            if self._sock is not None:
-                try:
-                    self._sock.close()
-                except OSError:
-                    pass
-            was_moving = self._active is not None
-            self._active = None
-            with self._lock:
-                self._counts["disconnects"] += 1
-                self._dropped_at = now
-                self._text.reset()
-                self._counts["truncated_bytes"] += self._frames.pending_bytes
-                for name, value in self._decoder_counts().items():
-                    self._counts[name] += value
-                self._frames = proto.FrameDecoder()
-                self._text = TextLineParser()
-                self._counts["discarded_text_lines"] += self._provisional.samples()
-                self._provisional = Streams()  # the protocol of that connection was never known
-                if was_moving:  # the robot stops when the PC disconnects (PROTOCOL.md, watchdog)
-                    self._pending_commands.append((now, 0, 0.0, 0.0))
-                self._publish()
-                self._mode = None
-                self._sock = None  # last: once disconnected shows, the counts above are in
-        self._settled.clear()
-
     def _run(self) -> None:
         delay = self._backoff[0]
         while not self._closing.is_set():
