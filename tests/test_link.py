@@ -198,7 +198,10 @@ def test_framed_stream_equals_the_simulators(tmp_path):
     for t, code in zip(got.commands.t, got.commands.code):
         lag = truth.commands.t[truth.commands.code == code] - t
         assert ((-0.015 <= lag) & (lag < 0.25)).any()  # less the link clock offset's own error
-    assert abs(offset - expected_offset) < 0.005
+    # NTP's offset is off by at most half the round trip; the expected one by up to a server
+    # tick (the simulator runs in ticks). A loaded machine lengthens the round trip: the bound
+    # follows it instead of a fixed 5 ms.
+    assert abs(offset - expected_offset) < 0.005 + link.round_trip / 2 + server.tick
     # the log holds exactly what poll() returned
     back = read_log(tmp_path / "framed.lmlog")
     assert back.equals(got, meta=False) and back.meta["source"] == "lidarmap.link"

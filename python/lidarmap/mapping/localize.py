@@ -79,10 +79,12 @@ class Localizer(ContinuedMapper):
     config : the session's configuration by default (loop closure is always off here).
     min_score : the correlative score (mean likelihood of the scan's points, 0-1) a global
         match needs to be taken.
+    gather : s of revolutions gathered (placed by the prediction) into the scan the global
+        search matches.
     """
 
     def __init__(self, session: Union[str, Path], *, start=None, config: Optional[MapperConfig] = None,
-                 min_score: float = 0.6):
+                 min_score: float = 0.6, gather: float = 1.5):
         p = Path(session)
         if p.is_dir():
             p = p / SESSION_FILE
@@ -110,14 +112,27 @@ class Localizer(ContinuedMapper):
         self._centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
         self._half = float(max(hi - lo)) / 2 + 0.5
         self.global_searches = 0
+        self.gather = float(gather)
+        self._seen: list = []
+        self._seen_since: Optional[float] = None
 
     def _scan_to_map(self, pts: np.ndarray, t: float) -> bool:
         if not self.located:
-            if len(pts) < self.config.scan.min_points:
+            # the revolutions so far, placed by the prediction (odometry, gyro) in the frame the
+            # filter started in, and searched as one scan from the current pose: a wider view
+            # than one revolution tells places that look alike apart
+            self._seen.append(_core.transform_points(pose_to_matrix(self.ekf.x), np.ascontiguousarray(pts)))
+            if self._seen_since is None:
+                self._seen_since = t
+            if t - self._seen_since < self.gather or sum(len(p) for p in self._seen) < self.config.scan.min_points:
                 return False
+            here = np.linalg.inv(pose_to_matrix(self.ekf.x))
+            scan = _core.voxel_downsample(_core.transform_points(here, np.ascontiguousarray(np.concatenate(self._seen))),
+                                          self.config.icp.voxel)
             self.global_searches += 1
-            r = self._global.match(pts, self._centre, self._half, np.pi, min_score=self.min_score)
+            r = self._global.match(scan, self._centre, self._half, np.pi, min_score=self.min_score)
             if not r.found:
+                self._seen, self._seen_since = [], None
                 return False
             self.ekf.reset(r.pose, np.diag([0.05, 0.05, 0.02]) ** 2)
             self._dead_reckoning = np.asarray(r.pose, dtype=np.float64).copy()
