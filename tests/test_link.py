@@ -198,7 +198,10 @@ def test_framed_stream_equals_the_simulators(tmp_path):
     for t, code in zip(got.commands.t, got.commands.code):
         lag = truth.commands.t[truth.commands.code == code] - t
         assert ((-0.015 <= lag) & (lag < 0.25)).any()  # less the link clock offset's own error
-    assert abs(offset - expected_offset) < 0.005
+    # NTP's offset is off by at most half the round trip; the expected one by up to a server
+    # tick (the simulator runs in ticks). A loaded machine lengthens the round trip: the bound
+    # follows it instead of a fixed 5 ms.
+    assert abs(offset - expected_offset) < 0.005 + link.round_trip / 2 + server.tick
     # the log holds exactly what poll() returned
     back = read_log(tmp_path / "framed.lmlog")
     assert back.equals(got, meta=False) and back.meta["source"] == "lidarmap.link"
@@ -271,22 +274,25 @@ def test_commands_in_text_mode_are_repeated_as_heartbeats():
     assert moving and 8 <= n <= 13  # the line once, then again every 100 ms
 
 
-def test_server_runs_at_its_rate_and_serves_one_client_at_a_time():
+def test_server_runs_at_its_rate_and_the_text_program_serves_one_client_at_a_time():
     with SimRobotServer(load_scenario("thesis-b").simulator(0), protocol="text", rate=2.0) as server:
         t0 = time.monotonic()
         start = server.call(lambda s: s.time)
         with RobotLink("127.0.0.1", server.port, protocol="text") as link:
             assert len(collect(link, 1.0, until=lambda r: len(r.lidar) > 100).lidar) > 100
-            second = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)  # waits in the backlog
-            second.settimeout(0.3)
-            with pytest.raises(socket.timeout):
-                second.recv(100)
-        second.settimeout(2.0)
-        assert second.recv(100)[:1].isdigit()  # served once the first client has gone
-        second.close()
+            second = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)
+            second.settimeout(10.0)
+            assert second.recv(100).startswith(b"BUSY robot held by 127.0.0.1:")  # then closed
+            assert second.recv(100) == b""
+            second.close()
+        assert wait_until(lambda: server.clients == 0, 10.0)
+        third = socket.create_connection(("127.0.0.1", server.port), timeout=1.0)
+        third.settimeout(10.0)
+        assert third.recv(100)[:1].isdigit()  # served once the first client has gone
+        third.close()
         elapsed, simulated = time.monotonic() - t0, server.call(lambda s: s.time) - start
     assert simulated == pytest.approx(2.0 * elapsed, rel=0.05, abs=0.03)
-    assert server.stats()["clients"] == 2
+    assert server.stats()["clients"] == 2 and server.stats()["busy_refusals"] == 1
 
 
 # ------------------------------------------------------------------ hostile byte streams

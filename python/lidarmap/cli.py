@@ -3,11 +3,12 @@
     lidarmap demo [--scenario thesis-b] [--seed 0] [--preset default] [--config FILE] [--out DIR] [--no-window]
     lidarmap replay LOG|BAG [--format F] [--scan-topic T] [--odom-topic T] [--imu-topic T] [--preset P] [--config FILE] [--out DIR] [--max-scans N] [--no-window]
                     [--salvage] [--max-log-bytes SIZE] [--max-line-bytes SIZE] [--max-chunk-bytes SIZE]
+    lidarmap localize (LOG | --connect HOST:PORT) --map DIR [--start X Y THETA] [--out DIR]
     lidarmap eval TRAJECTORY.tum [--relations FILE] [--groundtruth FILE] [--no-align] [--delta D] [--delta-unit f|m]
                   [--all-pairs] [--t-max-diff S]
     lidarmap export-bag OUT [--scenario NAME | --log FILE.lmlog] [--storage sqlite3|mcap] [--inputs-only]
 
-Every command is registered here, in this order: ``demo``, ``replay``, ``eval``, ``export-bag``
+Every command is registered here, in this order: ``demo``, ``replay``, ``localize``, ``eval``, ``export-bag``
 (:mod:`lidarmap.io.bag_cli`), the robot
 link's ``run``, ``teleop`` and ``sim-robot`` (their options from :mod:`lidarmap.link.cli`),
 and the thesis's ``figures`` and ``tune`` (options from :mod:`lidarmap.thesis.figures` and
@@ -95,8 +96,11 @@ def _write_obstacles(run, out: Path) -> Optional[float]:
 def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
     from .accuracy.metrics import trajectory_ate
 
+    from .mapping.session import save_session
+
     files = run.mapper.save(out, groundtruth=run.groundtruth, title=title, dpi=getattr(args, "dpi", 120),
                             size=getattr(args, "size", None))
+    files["session"] = save_session(run.mapper, out)  # for --continue and localisation later
     m = run.mapper
     print(f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
           f"wall {time.perf_counter() - t0:.2f} s")
@@ -203,7 +207,8 @@ def cmd_replay(args) -> int:
     if not is_rosbag(args.log):  # a ROS 2 bag is a directory
         open_regular(args.log).close()  # missing, a directory or a FIFO: one clear line, before anything blocks
     _check_viewer(args)
-    config = _config(args)
+    # --continue: the session's own configuration, unless --config says otherwise
+    config = None if args.continue_from and not args.config and not args.scan_only else _config(args)
     limits = {k: v for k, v in (("max_total_bytes", args.max_log_bytes), ("max_line_bytes", args.max_line_bytes),
                                 ("max_chunk_bytes", args.max_chunk_bytes)) if v is not None}
     t0 = time.perf_counter()
@@ -212,7 +217,7 @@ def cmd_replay(args) -> int:
     with warnings.catch_warnings(record=True) as caught, read_limits(**limits), salvaging(args.salvage):
         warnings.simplefilter("always", RuntimeWarning)
         run = replay(args.log, config=config, format=args.format, max_scans=args.max_scans, progress=True,
-                     scan_period=args.scan_period, topics=topics_of(args))
+                     scan_period=args.scan_period, topics=topics_of(args), continue_from=args.continue_from)
     for w in caught:  # what was skipped or repaired in the log, one line each
         if issubclass(w.category, RuntimeWarning):
             print(f"lidarmap replay: warning: {w.message}", file=sys.stderr)
@@ -233,6 +238,41 @@ def cmd_replay(args) -> int:
     _finish(run, Path(args.out), Path(args.log).name, t0, args)
     _show(run, not args.no_window, args)
     return 0
+
+
+def cmd_localize(args) -> int:
+    """``lidarmap localize``: localisation only in a saved map, from a log or the robot."""
+    from .accuracy.metrics import write_tum
+    from .mapping.localize import Localizer
+    from .mapping.pipeline import feed_recording
+
+    if (args.log is None) == (args.connect is None):
+        raise ValueError("give a log or --connect HOST:PORT (one of them)")
+    start = None if args.start is None else tuple(args.start)
+    loc = Localizer(args.map, start=start)
+    t0 = time.perf_counter()
+    if args.connect is not None:
+        from .link.cli import _parse_connect
+        from .link.client import RobotLink
+        from .link.live import map_live
+
+        host, port = _parse_connect(args.connect)
+        summary = map_live(RobotLink(host, port), loc, duration=args.duration)
+        seconds = summary["seconds"]
+    else:
+        from .io.lmlog import read_log
+
+        rec = read_log(args.log)
+        feed_recording(loc, rec)
+        seconds = rec.duration
+    wall = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_tum(out / "trajectory_localized.tum", loc.corrected)
+    print(f"localize: {'located' if loc.located else 'NOT located'} in {args.map} after {loc.global_searches} "
+          f"global search(es); {len(loc.corrected)} poses, {seconds:.1f} s of data in {wall:.2f} s; "
+          f"wrote trajectory_localized.tum in {out}")
+    return 0 if loc.located else 1
 
 
 def cmd_eval(args) -> int:
@@ -284,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-chunk-bytes", type=_size, metavar="SIZE",
                    help="largest chunk of a lidarmap log, e.g. 1G (default: 512M)")
     p.add_argument("--scan-only", action="store_true", help="ignore the log's odometry: motion from matching alone")
+    p.add_argument("--continue", dest="continue_from", metavar="DIR",
+                   help="extend the session saved in DIR (session.lmsession, written beside map.* by every "
+                        "command) from its last pose; loops between the old and the new part close")
     p.add_argument("--scan-period", type=float, metavar="S",
                    help="seconds between scans, used when the log's stamps are unusable (default: from the log, else 0.1)")
     _add_mapping_options(p, "out/replay")
@@ -291,6 +334,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_topic_options(p)
     p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("localize", help="localisation only in a saved map (no map update), from a log or the robot",
+                       description="Track the robot in the map saved in --map (its session.lmsession) from a "
+                                   "lidarmap log or the robot's link; without --start the pose is found by a global "
+                                   "correlative search over the whole map.")
+    p.add_argument("log", nargs="?", help="a lidarmap log (or --connect)")
+    p.add_argument("--map", required=True, help="an output folder of lidarmap holding session.lmsession")
+    p.add_argument("--connect", metavar="HOST:PORT", help="the robot's address instead of a log")
+    p.add_argument("--duration", type=float, metavar="S", help="with --connect: stop after S seconds")
+    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "THETA"),
+                   help="the known start in the map (m, m, rad); default: unknown, searched globally")
+    p.add_argument("--out", default="out/localize", help="output directory (default: %(default)s)")
+    p.set_defaults(func=cmd_localize)
 
     p = sub.add_parser("eval", help="evaluate a TUM trajectory (ATE/RPE, Kummerle relations)")
     p.add_argument("trajectory", help="TUM file, e.g. trajectory_corrected.tum")
