@@ -149,8 +149,6 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
     it, from the session's last pose, with the session's configuration unless ``config`` is
     given (:mod:`lidarmap.mapping.session`).
     """
-    import time
-
     cfg = MapperConfig.preset("default") if config is None else config
     p = Path(path)
     if not p.exists():
@@ -165,22 +163,39 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
 
             raise ArgumentError("max_scans (--max-scans) is for scan-level logs; a ROS bag is mapped whole")
         return replay_bag(p, config=cfg, progress=progress, **(topics or {}))
-    t0 = time.perf_counter()
     if format in (None, "lidarmap") and is_lidarmap_log(p):
-        from ..io.lmlog import read_log as read_recording
+        return _replay_recording(p, cfg, continue_from, config is not None, progress)
+    return _replay_scans(p, cfg, format, adapt, max_scans, progress, scan_period, continue_from, config is not None)
 
-        rec = read_recording(p)
-        start = rec.meta.get("start", (0.0, 0.0, 0.0))
-        mapper = _mapper(start, cfg, continue_from, config is not None)
-        feed_recording(mapper, rec, progress=progress)
-        mapper.close_loops()
-        return MappingRun(mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration,
-                                                   "wall_s": time.perf_counter() - t0})
+
+def _replay_recording(p: Path, cfg: MapperConfig, continue_from, config_given: bool, progress: bool) -> MappingRun:
+    """:func:`replay` of lidarmap's own log: its sample streams fed as the live link did."""
+    import time
+
+    from ..io.lmlog import read_log as read_recording
+
+    t0 = time.perf_counter()
+    rec = read_recording(p)
+    mapper = _mapper(rec.meta.get("start", (0.0, 0.0, 0.0)), cfg, continue_from, config_given)
+    feed_recording(mapper, rec, progress=progress)
+    mapper.close_loops()
+    return MappingRun(mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration,
+                                               "wall_s": time.perf_counter() - t0})
+
+
+def _replay_scans(p: Path, cfg: MapperConfig, format, adapt, max_scans, progress, scan_period, continue_from,
+                  config_given: bool) -> MappingRun:
+    """:func:`replay` of a scan-level log (:mod:`lidarmap.io`), its stamps checked first."""
+    import time
+    import warnings
+
     from ..io import read_log as read_scans
+    from ..io.clock import scan_clock
 
+    t0 = time.perf_counter()
     log = read_scans(p, format)
     read_s = time.perf_counter() - t0
-    if adapt and (continue_from is None or config is not None):
+    if adapt and (continue_from is None or config_given):
         cfg = adapt_to_sensor(cfg, log.sensor)
     n = len(log) if max_scans is None else min(len(log), int(max_scans))
     start = (0.0, 0.0, 0.0)
@@ -188,16 +203,12 @@ def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, for
         start = tuple(log.reference_poses[0])
     elif log.odometry is not None:
         start = tuple(log.odometry[0])
-    mapper = _mapper(start, cfg, continue_from, config is not None)
+    mapper = _mapper(start, cfg, continue_from, config_given)
     it = range(n)
     if progress:
         from tqdm import tqdm
 
         it = tqdm(it, unit="scan", desc="mapping")
-    import warnings
-
-    from ..io.clock import scan_clock
-
     clock = scan_clock(log.times[:n], period=scan_period)
     if not clock.trusted:
         warnings.warn(f"{p}: scan stamps unusable ({clock.reason}): scans timed from their order, "
