@@ -220,3 +220,23 @@ def test_split_run_windows_start_from_the_truth_with_the_gyro_rebased():
     assert final_heading_error(TuningRun(run.recording.between(2.5, 3.75))) > 2.0
     with pytest.raises(ValueError, match="duration"):
         split_run(run, 0.0)
+
+
+def test_a_process_pool_takes_the_same_steps_to_the_same_result(tiny_runs):
+    from lidarmap.tuning import split_run
+
+    runs = split_run(tiny_runs[0], 2.0)  # two runs: an evaluation's runs are mapped in parallel too
+    serial = tune(runs, budget=600.0, max_evals=9, progress=False, jobs=1)
+    pooled = tune(runs, budget=600.0, max_evals=9, progress=False, jobs=2)
+    assert len(serial.history) == len(pooled.history) == 9
+    assert [h.values for h in pooled.history] == [h.values for h in serial.history]
+    assert [h.ates for h in pooled.history] == [h.ates for h in serial.history]
+    assert [h.objective for h in pooled.history] == [h.objective for h in serial.history]
+    assert pooled.best.values == serial.best.values and pooled.stopped == serial.stopped
+    assert pooled.config.to_dict() == serial.config.to_dict()
+
+
+@pytest.mark.parametrize("jobs", [0, -1, 1.5, True])
+def test_bad_jobs(tiny_runs, jobs):
+    with pytest.raises(ValueError, match="jobs"):
+        tune(tiny_runs, progress=False, jobs=jobs)

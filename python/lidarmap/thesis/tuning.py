@@ -53,6 +53,7 @@ from ..accuracy.metrics import ate, lookup_poses, trajectory_ate
 from ..mapping.mapper import Mapper
 from ..io.recording import Recording
 from ..core.se2 import wrap_angle
+from .evaluator import Evaluator
 
 __all__ = [
     "DEFAULT_PARAMETERS",
@@ -368,21 +369,23 @@ def _objective(ate_m: float, nees_ratio: float, nis_ratio: float, weight: float)
 def evaluate_config(config: MapperConfig, runs: Sequence[TuningRun], *, consistency_weight: float = 0.0,
                     names: Sequence[str] = ()) -> Evaluation:
     """Map every run with ``config``; the ATE (SE(2)-aligned, m), consistency and objective."""
+    from .evaluator import score_run
+
     runs = _check_runs(runs)
-    t0 = time.perf_counter()
-    ates, r_nees, r_nis = [], [], []
-    for run in runs:
-        m = run_mapper(config, run)
-        ates.append(ate_against_truth(m.corrected, run.groundtruth))
-        cn, ci = consistency(m, run.groundtruth)
-        r_nees.append(cn)
-        r_nis.append(ci)
+    return evaluation_of(config, [score_run(config, run) for run in runs], consistency_weight, names)
+
+
+def evaluation_of(config: MapperConfig, scores: Sequence[Tuple[float, float, float, float]], consistency_weight: float,
+                  names: Sequence[str]) -> Evaluation:
+    """The :class:`Evaluation` of ``config`` from each run's (ATE m, NEES ratio, NIS ratio,
+    seconds) (:func:`lidarmap.thesis.evaluator.score_run`)."""
+    ates = [float(s[0]) for s in scores]
     mean_ate = float(np.mean(ates))
     if not math.isfinite(mean_ate):  # NaN: a run without a trajectory
         mean_ate = float("inf")
-    cn, ci = _nanmean(r_nees), _nanmean(r_nis)
-    return Evaluation(parameter_values(config, names) if names else {}, mean_ate, [float(a) for a in ates], cn, ci,
-                      _objective(mean_ate, cn, ci, consistency_weight), time.perf_counter() - t0, config)
+    cn, ci = _nanmean([s[1] for s in scores]), _nanmean([s[2] for s in scores])
+    return Evaluation(parameter_values(config, names) if names else {}, mean_ate, ates, cn, ci,
+                      _objective(mean_ate, cn, ci, consistency_weight), float(sum(s[3] for s in scores)), config)
 
 
 def _nanmean(values: Sequence[float]) -> float:
@@ -460,7 +463,7 @@ class _Stop(Exception):
 def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
          parameters: Optional[Sequence[str]] = None, bounds: Optional[Mapping[str, Tuple[float, float]]] = None,
          budget: float = 120.0, max_evals: int = 100, consistency_weight: float = 0.0,
-         progress: bool = True) -> TuningResult:
+         progress: bool = True, jobs: Optional[int] = 1) -> TuningResult:
     """Search Q and R (and the other ``parameters``) that minimise the ATE on ``runs``.
 
     Parameters
@@ -478,6 +481,8 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
     max_evals : the most evaluations (each maps every run once), the base's included.
     consistency_weight : w of the objective ATE x (1 + w (ln(NEES/3)^2 + ln(NIS/dof)^2)); 0: ATE alone.
     progress : show a tqdm progress bar with the best ATE so far.
+    jobs : processes mapping the runs of an evaluation and the first simplex's vertices in
+        parallel (None: every core); any number takes the same steps to the same result.
     """
     t_start = time.perf_counter()  # the budget counts from here, imports included
     from scipy.optimize import minimize
@@ -516,6 +521,9 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
         bar.n = min(time.perf_counter() - t_start, budget)
         bar.set_postfix_str(f"{len(history)} evals, best ATE {min(h.ate for h in history):.4f} m")
 
+    evaluator = Evaluator(runs, jobs=jobs, consistency_weight=w, names=names)
+    ready: Dict[tuple, Evaluation] = {}  # evaluations made ahead, in parallel, for the search to take
+
     def evaluate(x: np.ndarray) -> float:
         key = tuple(np.round(x, 9))
         if key in cache:
@@ -526,24 +534,24 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
         # long as the ones before it (the same runs are mapped every time).
         if history and time.perf_counter() - t_start + _typical_seconds(history) > budget:
             raise _Stop("budget")
-        values = {n: float(10.0 ** v) for n, v in zip(names, np.clip(x, lo, hi))}
-        ev = evaluate_config(apply_values(base, values), runs, consistency_weight=w, names=names)
+        ev = ready.pop(key, None) or evaluator.one(apply_values(base, _values(names, x, lo, hi)))
         history.append(ev)
         cache[key] = ev.objective
         tick()
         return ev.objective
 
     stopped = "converged"
+    simplex = _simplex(x0, lo, hi)
     try:
-        history.append(evaluate_config(base, runs, consistency_weight=w, names=names))  # the base as given
+        history.append(_first_evaluations(evaluator, base, simplex, names, lo, hi, int(max_evals), ready))
         tick()
         minimize(evaluate, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-                 options={"initial_simplex": _simplex(x0, lo, hi), "xatol": 0.02, "fatol": 1e-6,
-                          "maxfev": int(max_evals) + 10})
+                 options={"initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6, "maxfev": int(max_evals) + 10})
     except _Stop as stop:
         stopped = stop.why
     finally:
         bar.close()
+        evaluator.close()
     best = min(history, key=lambda h: h.objective)
     return TuningResult(copy.deepcopy(best.config), best, history[0], history, stopped, time.perf_counter() - t_start)
 
@@ -551,6 +559,22 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
 def _typical_seconds(history: Sequence[Evaluation]) -> float:
     """The median time of the last few evaluations, s."""
     return float(np.median([h.seconds for h in history[-5:]]))
+
+
+def _values(names: Sequence[str], x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Dict[str, float]:
+    """The parameters' values (SI) at the search point ``x`` (log10, clipped to the bounds)."""
+    return {n: float(10.0 ** v) for n, v in zip(names, np.clip(x, lo, hi))}
+
+
+def _first_evaluations(evaluator, base: MapperConfig, simplex: np.ndarray, names, lo, hi, max_evals: int,
+                       ready: Dict[tuple, Evaluation]) -> Evaluation:
+    """The base's evaluation; with a pool, the first simplex's too, all at once, put in
+    ``ready`` by search point for Nelder-Mead, which asks for them one by one before its
+    first step."""
+    ahead = simplex[: max_evals - 1] if evaluator.jobs > 1 else simplex[:0]
+    first = evaluator.many([base] + [apply_values(base, _values(names, x, lo, hi)) for x in ahead])
+    ready.update((tuple(np.round(x, 9)), ev) for x, ev in zip(ahead, first[1:]))
+    return first[0]
 
 
 def _log_bounds(names: Sequence[str], bounds: Mapping[str, Tuple[float, float]]) -> Tuple[np.ndarray, np.ndarray]:
@@ -625,6 +649,8 @@ def add_tune_command(subparsers) -> None:
     p.add_argument("--consistency", type=float, default=0.0,
                    help="weight of the NEES/NIS consistency factor (default: %(default)s: ATE alone)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="processes mapping the runs (default: every core); the result is the same for any number")
     p.set_defaults(func=tune_command)
 
 
@@ -639,7 +665,7 @@ def tune_command(args) -> int:
     params = [s.strip() for s in args.params.split(",")] if args.params else None
     left = args.budget - (time.perf_counter() - t0)  # the budget covers preparing the runs too
     result = tune(runs, base, parameters=params, budget=max(left, 1e-3), max_evals=args.max_evals,
-                  consistency_weight=args.consistency, progress=not args.no_progress)
+                  consistency_weight=args.consistency, progress=not args.no_progress, jobs=args.jobs)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     result.config.to_yaml(out)
