@@ -350,17 +350,27 @@ class Search {
     count_ = m;
   }
 
-  // Sum of level h over the current heading's cells shifted by (a, b) cells.
-  std::int64_t score(int h, int a, int b) const {
+  // Sum of level h over the current heading's cells shifted by (a, b) cells. Given a
+  // `floor`, the sum may stop early, below the floor, as soon as the points left (kOne at
+  // most each) cannot lift it to the floor: a node below min_score is dropped whatever its
+  // exact bound, and a sum that reaches the floor is always exact.
+  std::int64_t score(int h, int a, int b, std::int64_t floor = -1) const {
     const LevelView& L = levels_[static_cast<std::size_t>(h)];
     const std::int64_t di = b + L.pad, dj = a + L.pad;
     const auto rows = static_cast<std::uint64_t>(L.rows), cols = static_cast<std::uint64_t>(L.cols);
     std::int64_t sum = 0;
     const std::uint16_t* cells = L.cells;
     const std::array<std::int32_t, 2>* p = cells_.data();
-    for (std::size_t n = 0; n < count_; ++n) {
-      const auto i = static_cast<std::uint64_t>(p[n][0] + di), j = static_cast<std::uint64_t>(p[n][1] + dj);
-      if (i < rows && j < cols) sum += cells[i * cols + j];
+    constexpr std::size_t kChunk = 32;  // points between checks of the floor
+    std::int64_t left = static_cast<std::int64_t>(count_) * CorrelationGrid::kOne;
+    for (std::size_t n0 = 0; n0 < count_; n0 += kChunk) {
+      const std::size_t n1 = std::min(count_, n0 + kChunk);
+      for (std::size_t n = n0; n < n1; ++n) {
+        const auto i = static_cast<std::uint64_t>(p[n][0] + di), j = static_cast<std::uint64_t>(p[n][1] + dj);
+        if (i < rows && j < cols) sum += cells[i * cols + j];
+      }
+      left -= static_cast<std::int64_t>(n1 - n0) * CorrelationGrid::kOne;
+      if (sum + left < floor) return sum;  // cannot reach the floor: below it, as the exact sum
     }
     return sum;
   }
@@ -427,7 +437,7 @@ CorrelativeResult match(const CorrelationGrid& grid, const PointsRef& scan, cons
     search.discretise(k);
     for (int a = -w; a <= w; a += block)
       for (int b = -w; b <= w; b += block) {
-        const std::int64_t bound = search.score(depth, a, b);
+        const std::int64_t bound = search.score(depth, a, b, threshold);
         ++scored;
         if (bound >= threshold)
           open.push_back({bound, k, static_cast<std::int16_t>(a), static_cast<std::int16_t>(b),
@@ -446,7 +456,7 @@ CorrelativeResult match(const CorrelationGrid& grid, const PointsRef& scan, cons
       for (int db = 0; db <= half; db += half) {
         const int a = node.a + da, b = node.b + db;
         if (a > w || b > w) continue;
-        const std::int64_t bound = search.score(h, a, b);
+        const std::int64_t bound = search.score(h, a, b, threshold);
         ++scored;
         if (bound < threshold) continue;
         open.push_back({bound, node.heading, static_cast<std::int16_t>(a), static_cast<std::int16_t>(b),

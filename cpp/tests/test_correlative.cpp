@@ -164,6 +164,45 @@ TEST(Correlative, LevelsAreWindowMaxima) {
   EXPECT_THROW(g.level(CorrelationGrid::kMaxDepth + 1), std::invalid_argument);
 }
 
+// Branch and bound stops scoring a node as soon as its points left cannot lift it to
+// min_score: with thresholds at, just above and below the best score, and scans of many
+// chunks of points, it still finds exactly what the exhaustive search finds.
+TEST(Correlative, MinScoreCutsEqualExhaustive) {
+  const auto segs = big_room();
+  const auto map = sample(segs, 0.02);
+  const auto grid = CorrelationGrid::from_points(map, 0.05, 0.05, 0.2);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> ux(-3.0, 3.0), uy(-2.5, 2.5), ut(-M_PI, M_PI), uo(-0.3, 0.3);
+  const double factors[] = {0.3, 0.8, 0.97, 1.0, 1.002};
+  int found = 0, not_found = 0;
+  for (int seed = 0; seed < 20; ++seed) {
+    const Pose2 truth(ux(rng), uy(rng), ut(rng));
+    const Points2 scan = scan_of(segs, truth, 70 + seed * 13, 0.01 + 0.02 * (seed % 3), rng);
+    const Pose2 centre(truth.x + uo(rng), truth.y + uo(rng), truth.theta + uo(rng));
+    CorrelativeOptions o;
+    o.linear_window = 0.05 * (2 + seed % 6);
+    o.angular_window = 0.05 + 0.04 * (seed % 3);
+    o.angular_step = 0.02;
+    const double best = match_exhaustive(grid, scan, centre, o).score;
+    for (const double f : factors) {
+      o.min_score = std::min(1.0, f * best);
+      const auto bb = match(grid, scan, centre, o);
+      const auto ex = match_exhaustive(grid, scan, centre, o);
+      ASSERT_EQ(bb.found, ex.found) << "seed " << seed << " min_score " << o.min_score;
+      ASSERT_EQ(bb.score, ex.score) << "seed " << seed << " min_score " << o.min_score;
+      if (ex.found) {
+        EXPECT_EQ(rescore(grid, scan, centre, bb), bb.score) << "seed " << seed;
+      } else {
+        EXPECT_EQ(bb.pose.x, centre.x);
+      }
+      found += ex.found;
+      not_found += !ex.found;
+    }
+  }
+  EXPECT_GT(found, 40);
+  EXPECT_GT(not_found, 10);
+}
+
 TEST(Correlative, BranchAndBoundEqualsExhaustive) {
   const auto segs = big_room();
   const auto map = sample(segs, 0.02);
