@@ -6,6 +6,11 @@ ranges up to 1 m with 10 mm noise, several scans at each of a few poses in a 4 m
 40 mm and 10 mm cells. Prints the median milliseconds per scan, the ratio, and whether the two
 maps are identical cell for cell.
 
+Then the grid's insert against the plain C++ loop (the textbook integer Bresenham walk over a
+dense buffer, bounds checked per cell: lidarmap._core.insert_plain), on the same scans in the
+same run: the insert timed with its Python call, the plain loop inside C++; the ratio per
+scan, and whether both give the same cells.
+
 Then the growable grid: the same scans into a growable grid (which must give the same cells as
 the fixed one), and a walk of scans with 6 m range every 0.5 m along a 60 m path at 20 mm
 cells, the grid growing as it goes (median ms per scan, whole walk in s, the grid's memory).
@@ -81,6 +86,55 @@ def time_growable(scans, resolution: float, repeats: int) -> tuple[float, np.nda
             grid.insert(pose, pts)
             times.append(time.perf_counter() - t0)
     return statistics.median(times) * 1e3, np.asarray(grid.log_odds).copy()
+
+
+def time_against_plain(scans, resolution: float, size: float, repeats: int) -> tuple[float, float, bool]:
+    """Seconds per pass over ``scans`` (the fastest of ``repeats``, passes interleaved): the grid's
+    insert called from Python, and the plain C++ loop timed in C++; and whether the two
+    buffers hold the same values."""
+    from lidarmap import _core
+
+    poses = np.array([p for p, _ in scans], dtype=np.float64)
+    pts = [np.ascontiguousarray(q, dtype=np.float64) for _, q in scans]
+    l_occ, l_free = math.log(0.6 / 0.4), math.log(0.4 / 0.6)
+    ours, plain = [], []
+    for _ in range(repeats):
+        grid = lidarmap.OccupancyGrid(size, resolution)
+        t0 = time.perf_counter()
+        for pose, q in zip(poses, pts):
+            grid.insert(pose, q)
+        ours.append(time.perf_counter() - t0)
+        buf = np.zeros(grid.shape)
+        plain.append(_core.insert_plain(buf, grid.origin[0], grid.origin[1], resolution, poses, pts, l_occ, l_free, 10.0))
+    return min(ours), min(plain), bool(np.array_equal(buf, grid.log_odds))
+
+
+def long_scans(rng: np.random.Generator, n: int = 40, beams: int = 361) -> list:
+    """``n`` scans of ``beams`` rays over 180 degrees reaching 2-8 m, at poses within 2 m of
+    the centre of a 20 m grid: the 361-beam logs' shape."""
+    out = []
+    for k in range(n):
+        phi = np.linspace(-math.pi / 2, math.pi / 2, beams)
+        r = 2.0 + 6.0 * rng.random() * (1.0 + np.sin(4 * phi + k)) / 2.0 + rng.normal(0.0, 0.01, beams)
+        pose = (rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-math.pi, math.pi))
+        out.append((pose, np.column_stack([r * np.cos(phi), r * np.sin(phi)])))
+    return out
+
+
+def plain_table(scans, repeats: int) -> bool:
+    print("\nThe insert (Python call included) against the plain C++ Bresenham loop, same rays; ms per scan\n")
+    print("| scans | cell | plain C++ loop (ms) | lidarmap insert (ms) | ratio | identical cells |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    ok = True
+    cases = [("room, 600 beams <= 1 m", scans, SIZE, 0.04), ("room, 600 beams <= 1 m", scans, SIZE, 0.01),
+             ("361 beams, 2-8 m", long_scans(np.random.default_rng(3)), 20.0, 0.05)]
+    for name, sc, size, res in cases:
+        ours, plain, same = time_against_plain(sc, res, size, repeats)
+        ok &= same
+        n = len(sc)
+        print(f"| {name} | {res * 1000:.0f} mm | {plain / n * 1e3:.4f} | {ours / n * 1e3:.4f} | {ours / plain:.2f}x | "
+              f"{'yes' if same else 'NO'} |")
+    return ok
 
 
 def walk_scans(rng: np.random.Generator, length: float = 60.0, step: float = 0.5, reach: float = 6.0):
@@ -192,6 +246,8 @@ def main() -> int:
         ok &= same
         print(f"| {resolution * 1000:.0f} mm | {t_py:.2f} | {t_lm:.4f} | {t_py / t_lm:.0f}x | "
               f"{'yes' if same else 'NO'} ({got.size} cells) |")
+
+    ok &= plain_table(scans, args.repeats)
 
     print("\nGrowable grid (4 m to start), the same scans; median ms per scan\n")
     print("| cell | fixed grid (ms) | growable grid (ms) | identical to the fixed grid |")

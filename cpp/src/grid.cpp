@@ -172,11 +172,6 @@ void OccupancyGrid::reserve(Cell lo, Cell hi) {
 }
 
 void OccupancyGrid::cast(Cell sensor, const std::vector<Cell>& ends, const std::vector<char>& hit) {
-  Cell lo = sensor, hi = sensor;
-  for (const Cell& e : ends) {
-    lo = {std::min(lo.i, e.i), std::min(lo.j, e.j)};
-    hi = {std::max(hi.i, e.i), std::max(hi.j, e.j)};
-  }
   const double lim = options_.clamp, l_occ = l_occ_, l_free = l_free_;
   if (data_) {  // fixed: the dense buffer, rays clipped to it
     const Cell s{sensor.i - lo_.i, sensor.j - lo_.j};
@@ -186,9 +181,33 @@ void OccupancyGrid::cast(Cell sensor, const std::vector<Cell>& ends, const std::
       double& l = buf[i * C + j];
       l = std::max(-lim, std::min(lim, l + delta));  // clamped at every addition
     };
+    // A ray whose both ends lie in the buffer (most of them) is walked with the package's
+    // loop and a pointer, no clipping; the others are clipped in closed form.
+    const bool sensor_inside = s.i >= 0 && s.i < R && s.j >= 0 && s.j < C;
+    auto walk = [&](const Cell& e, double last_delta) {
+      const std::int64_t di = e.i - s.i, dj = e.j - s.j;
+      const bool major_i = (di < 0 ? -di : di) > (dj < 0 ? -dj : dj);
+      const std::int64_t si = di > 0 ? 1 : -1, sj = dj > 0 ? 1 : -1;
+      const std::int64_t dx = major_i ? si * di : sj * dj, dy = major_i ? sj * dj : si * di;
+      const std::int64_t pm = major_i ? si * C : sj, pn = major_i ? sj : si * C;  // pointer steps
+      double* p = buf + s.i * C + s.j;
+      std::int64_t D = 2 * dy - dx;
+      for (std::int64_t x = 0; x < dx; ++x) {
+        *p = std::max(-lim, std::min(lim, *p + l_free));  // eq. 35, clamped at every addition
+        p += pm;
+        if (D >= 0) {
+          p += pn;
+          D -= 2 * dx;
+        }
+        D += 2 * dy;
+      }
+      *p = std::max(-lim, std::min(lim, *p + last_delta));
+    };
     for (std::size_t k = 0; k < ends.size(); ++k) {
       const Cell e{ends[k].i - lo_.i, ends[k].j - lo_.j};
-      if (hit[k]) {
+      if (sensor_inside && e.i >= 0 && e.i < R && e.j >= 0 && e.j < C) {
+        walk(e, hit[k] ? l_occ : l_free);
+      } else if (hit[k]) {
         for_each_cell_clipped(s, e, R, C, [&](std::int64_t i, std::int64_t j, bool last) {
           add(i, j, last ? l_occ : l_free);  // eq. 33 on the hit cell, eq. 35 on the cells before it
         });
@@ -199,6 +218,11 @@ void OccupancyGrid::cast(Cell sensor, const std::vector<Cell>& ends, const std::
     return;
   }
   if (ends.empty()) return;
+  Cell lo = sensor, hi = sensor;
+  for (const Cell& e : ends) {
+    lo = {std::min(lo.i, e.i), std::min(lo.j, e.j)};
+    hi = {std::max(hi.i, e.i), std::max(hi.j, e.j)};
+  }
   reserve(lo, hi);  // every cell of a ray lies in the box of its endpoints: nothing is clipped
   // Tiled. The scan's box holds every ray whole, so no clipping: each ray is walked with the
   // package's loop from its first cell (for_each_cell_clipped's with x_lo = 0, no division),

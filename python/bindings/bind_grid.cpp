@@ -1,5 +1,7 @@
 #include "lidarmap/grid.hpp"
+#include "lidarmap/grid_reference.hpp"
 
+#include <chrono>
 #include <cstdlib>
 #include <memory>
 #include <optional>
@@ -64,6 +66,35 @@ py::array_t<std::int64_t> line_cells(std::int64_t i0, std::int64_t j0, std::int6
 }  // namespace
 
 void define_grid(py::module_& m) {
+  m.def(
+      "insert_plain",
+      [](py::array_t<double, py::array::c_style> buffer, double origin_x, double origin_y, double resolution,
+         Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> poses,
+         const py::list& scan_list, double l_occ, double l_free, double clamp) {
+        std::vector<Points2> scans;
+        for (const auto& item : scan_list) scans.push_back(item.cast<Points2>());
+        if (buffer.ndim() != 2) throw std::invalid_argument("buffer must be 2-D (rows, cols)");
+        if (static_cast<std::size_t>(poses.rows()) != scans.size())
+          throw std::invalid_argument("one pose per scan");
+        Eigen::Map<LogOddsMatrix> view(buffer.mutable_data(), buffer.shape(0), buffer.shape(1));
+        LogOddsMatrix grid = view;
+        double seconds;
+        {
+          py::gil_scoped_release release;
+          const auto t0 = std::chrono::steady_clock::now();
+          for (std::size_t k = 0; k < scans.size(); ++k)
+            insert_plain(grid, origin_x, origin_y, resolution, Pose2(poses(k, 0), poses(k, 1), poses(k, 2)), scans[k],
+                         l_occ, l_free, clamp);
+          seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        }
+        view = grid;
+        return seconds;
+      },
+      py::arg("buffer"), py::arg("origin_x"), py::arg("origin_y"), py::arg("resolution"), py::arg("poses"),
+      py::arg("scans"), py::arg("l_occ"), py::arg("l_free"), py::arg("clamp"),
+      "The plain Bresenham loop the grid's insert is measured against (bench/bench_grid.py): every scan (K lists of\n"
+      "(N, 2) hits, sensor frame, m) at its pose (K, 3) into `buffer` (rows, cols; float64, updated in place).\n"
+      "Returns the seconds the loop took, timed in C++ without the Python call.");
   m.def("bresenham_line", &line_cells, py::arg("i0"), py::arg("j0"), py::arg("i1"), py::arg("j1"),
         "Cells (N, 2) of the line from (i0, j0) to (i1, j1), both included, as the PyPI package "
         "bresenham 0.2.1 yields them for bresenham(i0, j0, i1, j1).");

@@ -169,10 +169,17 @@ class OccupancyGrid:
         dtypes and Fortran order are converted); a C-contiguous float64 array crosses without
         a copy.
         """
-        p = as_pose(pose, "pose")
-        pts = as_points(points, "points")
-        with self._lock:
-            self._g.insert(p, pts)
+        # NaN and inf are refused by C++ (which leaves the grid untouched): the NumPy checks
+        # run only then, for their precise message.
+        p = pose if type(pose) is np.ndarray and pose.dtype == np.float64 and pose.shape == (3,) else as_pose(pose, "pose")
+        pts = as_points(points, "points", check_finite=False)
+        try:
+            with self._lock:
+                self._g.insert(p, pts)
+        except ValueError:
+            as_pose(pose, "pose")
+            as_points(points, "points")
+            raise
 
     def insert_ranges(self, pose, ranges, angles, max_range: float) -> None:
         """Insert one scan given as beams: ``ranges`` (N,) m and ``angles`` (N,) rad in the
