@@ -54,6 +54,25 @@ def test_identical_log_odds_to_the_thesis_loop(resolution):
     assert (ref > L_OCC).sum() > 20 and (ref < 3 * L_FREE).sum() > 100  # repeated updates of both kinds
 
 
+def test_the_benchmarks_plain_loop_gives_the_thesis_cells():
+    """bench_grid.py times the insert against _core.insert_plain: it must update the same
+    cells with the same values as the thesis's loop (rays leaving the grid included)."""
+    from lidarmap import _core
+
+    rng = np.random.default_rng(5)
+    poses, scans = [], []
+    for k in range(6):
+        poses.append((rng.uniform(-2.3, 2.3), rng.uniform(-2.3, 2.3), rng.uniform(-np.pi, np.pi)))
+        scans.append(np.ascontiguousarray(room_scan(poses[-1], 200, rng=rng) if k % 2 else random_scan(rng, 200, 0.05, 3.0)))
+    ref = np.zeros((100, 100))
+    for pose, pts in zip(poses, scans):
+        thesis_insert(ref, 4.0, 0.04, pose, pts)
+    buf = np.zeros((100, 100))
+    seconds = _core.insert_plain(buf, -2.0, -2.0, 0.04, np.array(poses), scans, L_OCC, L_FREE, 10.0)
+    assert seconds >= 0.0
+    assert np.array_equal(buf, ref) and np.count_nonzero(ref) > 500
+
+
 def test_bresenham_cells_are_the_packages():
     rng = np.random.default_rng(1)
     for i0, j0, i1, j1 in rng.integers(-60, 60, size=(2000, 4)).tolist():
