@@ -216,3 +216,23 @@ def test_every_public_name_is_reachable_from_the_package():
     for name in lidarmap.__all__:
         assert getattr(lidarmap, name) is not None, name
     assert lidarmap.loops.close_loops is not None  # a lazy submodule, as the README uses it
+
+
+def test_single_pose_se2_is_the_array_forms_bit_for_bit():
+    """compose, between and wrap_angle take a plain-float path for one pose (the mapper's
+    calls); it must give exactly what the NumPy path gives for the same poses as rows."""
+    from lidarmap.core._poses import between, compose, wrap_angle
+
+    rng = np.random.default_rng(3)
+    a = np.column_stack([rng.normal(0, 50, 3000), rng.normal(0, 50, 3000), rng.uniform(-7, 7, 3000)])
+    b = np.column_stack([rng.normal(0, 2, 3000), rng.normal(0, 2, 3000), rng.uniform(-7, 7, 3000)])
+    a[:4, 2], b[:4, 2] = [np.pi, -np.pi, 0.0, 3 * np.pi], [np.pi, np.pi, -np.pi, -np.pi]  # wrap edges
+    rows_c, rows_b = compose(a, b), between(a, b)
+    for k in range(len(a)):
+        assert np.array_equal(compose(a[k], b[k]), rows_c[k])
+        assert np.array_equal(compose(tuple(a[k]), list(b[k])), rows_c[k])
+        assert np.array_equal(between(a[k], b[k]), rows_b[k])
+    angles = np.concatenate([a[:, 2] + b[:, 2], [np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 0.0, 1e-300]])
+    wrapped = wrap_angle(angles)
+    assert all(wrap_angle(float(v)) == w for v, w in zip(angles, wrapped))
+    assert wrap_angle(-np.pi) == np.pi and isinstance(wrap_angle(np.float64(1.0)), float)

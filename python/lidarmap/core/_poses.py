@@ -8,13 +8,37 @@ they made themselves.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["between", "chain", "compose", "pose_of", "wrap_angle"]
 
 
+_PI, _TWO_PI = math.pi, 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """wrap_angle of one float, in plain Python: the same operations, the same result as
+    NumPy's (Python's float % is NumPy's float mod), without building arrays."""
+    r = (a + _PI) % _TWO_PI - _PI
+    return _PI if r == -_PI else r
+
+
+def _one(p):
+    """A single pose's three coordinates as floats, or None for anything else (arrays of
+    poses take the NumPy path)."""
+    if type(p) is np.ndarray:
+        return p.tolist() if p.shape == (3,) else None
+    if type(p) in (tuple, list) and len(p) == 3:
+        return [float(v) for v in p]
+    return None
+
+
 def wrap_angle(angle):
     """Wrap an angle or an array of angles (rad) to (-pi, pi]."""
+    if isinstance(angle, float):  # np.float64 too
+        return _wrap(float(angle))
     a = np.asarray(angle, dtype=np.float64)
     r = np.mod(a + np.pi, 2.0 * np.pi) - np.pi  # [-pi, pi)
     r = np.where(r == -np.pi, np.pi, r)
@@ -23,6 +47,11 @@ def wrap_angle(angle):
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a * b row by row: pose b, expressed in frame a, taken to a's parent frame."""
+    pa, pb = _one(a), _one(b)
+    if pa is not None and pb is not None:  # one pose each: the same arithmetic on floats
+        (ax, ay, at), (bx, by, bt) = pa, pb
+        c, s = math.cos(at), math.sin(at)
+        return np.array([ax + c * bx - s * by, ay + s * bx + c * by, _wrap(at + bt)])
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
@@ -38,6 +67,12 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """inv(a) * b row by row: pose b expressed in the frame of pose a."""
+    pa, pb = _one(a), _one(b)
+    if pa is not None and pb is not None:  # one pose each: the same arithmetic on floats
+        (ax, ay, at), (bx, by, bt) = pa, pb
+        c, s = math.cos(at), math.sin(at)
+        dx, dy = bx - ax, by - ay
+        return np.array([c * dx + s * dy, -s * dx + c * dy, _wrap(bt - at)])
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])

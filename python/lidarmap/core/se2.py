@@ -4,6 +4,8 @@ Thesis eq. 2/3: a point p_R in the robot frame maps to p_I = R(theta) p_R + t.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import _core
@@ -31,8 +33,13 @@ __all__ = [
 
 def pose_to_matrix(pose) -> np.ndarray:
     """Pose (x, y, theta) to the 3x3 homogeneous matrix [[R, t], [0, 0, 1]]."""
-    x, y, th = as_pose(pose, "pose")
-    c, s = np.cos(th), np.sin(th)
+    if type(pose) is np.ndarray and pose.dtype == np.float64 and pose.shape == (3,):
+        x, y, th = pose.tolist()  # the mapper's poses: no conversion needed, finiteness checked here
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            as_pose(pose, "pose")  # raises, with the message
+    else:
+        x, y, th = as_pose(pose, "pose").tolist()
+    c, s = math.cos(th), math.sin(th)
     return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
 
 
