@@ -313,7 +313,12 @@ class Search {
     // Sums below this are below min_score whatever the rounding of the final division.
     threshold_ = static_cast<std::int64_t>(std::floor(o.min_score * total)) - 1;
     min_score_ = o.min_score;
-    cells_.resize(static_cast<std::size_t>(scan.rows()));
+    // Each heading's cells are computed once and kept (best first returns to headings in any
+    // order), unless that would take more than kMaxKeptCells entries: then one heading's.
+    const std::size_t per = static_cast<std::size_t>(scan.rows());
+    keep_ = !exhaustive && per * static_cast<std::size_t>(headings_) <= kMaxKeptCells;
+    cells_.resize(keep_ ? per * static_cast<std::size_t>(headings_) : per);
+    counts_.assign(keep_ ? static_cast<std::size_t>(headings_) : 0, -1);
   }
 
   int headings() const { return headings_; }
@@ -326,6 +331,15 @@ class Search {
   void discretise(int k) {
     if (k == current_) return;
     current_ = k;
+    std::array<std::int32_t, 2>* out = cells_.data();
+    if (keep_) {
+      out += static_cast<std::size_t>(k) * static_cast<std::size_t>(scan_.rows());
+      if (counts_[static_cast<std::size_t>(k)] >= 0) {
+        at_ = out;
+        count_ = static_cast<std::size_t>(counts_[static_cast<std::size_t>(k)]);
+        return;
+      }
+    }
     const double theta = centre_.theta + double(first_ + k) * step_;
     const double c = std::cos(theta), s = std::sin(theta);
     const double r = grid_.resolution();
@@ -340,7 +354,6 @@ class Search {
     };
     const double cx = centre_.x, cy = centre_.y;
     const Eigen::Index n_points = scan_.rows();
-    std::array<std::int32_t, 2>* out = cells_.data();
     std::size_t m = 0;
     for (Eigen::Index n = 0; n < n_points; ++n) {
       const double px = scan_(n, 0), py = scan_(n, 1);
@@ -348,6 +361,8 @@ class Search {
       if (v >= lo && v < hi_i && u >= lo && u < hi_j) out[m++] = {floor_int(v), floor_int(u)};
     }
     count_ = m;
+    at_ = out;
+    if (keep_) counts_[static_cast<std::size_t>(k)] = static_cast<std::int64_t>(m);
   }
 
   // Sum of level h over the current heading's cells shifted by (a, b) cells. Given a
@@ -360,7 +375,7 @@ class Search {
     const auto rows = static_cast<std::uint64_t>(L.rows), cols = static_cast<std::uint64_t>(L.cols);
     std::int64_t sum = 0;
     const std::uint16_t* cells = L.cells;
-    const std::array<std::int32_t, 2>* p = cells_.data();
+    const std::array<std::int32_t, 2>* p = at_;
     constexpr std::size_t kChunk = 32;  // points between checks of the floor
     std::int64_t left = static_cast<std::int64_t>(count_) * CorrelationGrid::kOne;
     for (std::size_t n0 = 0; n0 < count_; n0 += kChunk) {
@@ -409,7 +424,13 @@ class Search {
   double step_ = 0.0, total_ = 1.0, min_score_ = 0.0;
   std::int64_t threshold_ = -1;
   std::vector<LevelView> levels_;
-  std::vector<std::array<std::int32_t, 2>> cells_;  // the current heading's cells: the first count_
+  static constexpr std::size_t kMaxKeptCells = std::size_t(1) << 24;  // 128 MiB of cells
+  // The scan's cells per heading (rows() slots each when kept, else one heading's); the
+  // current heading's are the count_ from at_; counts_[k] < 0: heading k not computed yet.
+  std::vector<std::array<std::int32_t, 2>> cells_;
+  std::vector<std::int64_t> counts_;
+  const std::array<std::int32_t, 2>* at_ = nullptr;
+  bool keep_ = false;
   std::size_t count_ = 0;
 };
 
