@@ -14,7 +14,8 @@ each one's processing time, real-time factor (log duration / processing time), C
 the ratio of the real-time factors and, with a relations file, both relation errors.
 
 Default log: MIT CSAIL under $LIDARMAP_DATA (``mit-csail/mit-csail.clf.gz``). Needs the
-``bench`` extra (open3d-cpu).
+``bench`` extra (open3d-cpu). Open3D runs with one OpenMP thread (``OMP_NUM_THREADS=1``),
+as lidarmap does.
 """
 from __future__ import annotations
 
@@ -26,12 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core for both, before Open3D loads its OpenMP runtime
+
 from lidarmap import EKF, MapperConfig
-from lidarmap.core.se2 import _between, _compose, _pose_of
-from lidarmap.io import read_log
-from lidarmap.io.clock import scan_clock
-from lidarmap.mapping.mapper import Mapper
-from lidarmap.mapping.pipeline import adapt_to_sensor
+from lidarmap.core.se2 import _between, _compose, _pose_of  # noqa: E402
+from lidarmap.io import read_log  # noqa: E402
+from lidarmap.io.clock import scan_clock  # noqa: E402
+from lidarmap.mapping.mapper import Mapper  # noqa: E402
+from lidarmap.mapping.pipeline import adapt_to_sensor  # noqa: E402
 
 
 def thesis_method(log, times: np.ndarray) -> np.ndarray:
