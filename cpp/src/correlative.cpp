@@ -313,7 +313,12 @@ class Search {
     // Sums below this are below min_score whatever the rounding of the final division.
     threshold_ = static_cast<std::int64_t>(std::floor(o.min_score * total)) - 1;
     min_score_ = o.min_score;
-    cells_.resize(static_cast<std::size_t>(scan.rows()));
+    // Each heading's cells are computed once and kept (best first returns to headings in any
+    // order), unless that would take more than kMaxKeptCells entries: then one heading's.
+    const std::size_t per = static_cast<std::size_t>(scan.rows());
+    keep_ = !exhaustive && per * static_cast<std::size_t>(headings_) <= kMaxKeptCells;
+    cells_.resize(keep_ ? per * static_cast<std::size_t>(headings_) : per);
+    counts_.assign(keep_ ? static_cast<std::size_t>(headings_) : 0, -1);
   }
 
   int headings() const { return headings_; }
@@ -326,6 +331,15 @@ class Search {
   void discretise(int k) {
     if (k == current_) return;
     current_ = k;
+    std::array<std::int32_t, 2>* out = cells_.data();
+    if (keep_) {
+      out += static_cast<std::size_t>(k) * static_cast<std::size_t>(scan_.rows());
+      if (counts_[static_cast<std::size_t>(k)] >= 0) {
+        at_ = out;
+        count_ = static_cast<std::size_t>(counts_[static_cast<std::size_t>(k)]);
+        return;
+      }
+    }
     const double theta = centre_.theta + double(first_ + k) * step_;
     const double c = std::cos(theta), s = std::sin(theta);
     const double r = grid_.resolution();
@@ -340,7 +354,6 @@ class Search {
     };
     const double cx = centre_.x, cy = centre_.y;
     const Eigen::Index n_points = scan_.rows();
-    std::array<std::int32_t, 2>* out = cells_.data();
     std::size_t m = 0;
     for (Eigen::Index n = 0; n < n_points; ++n) {
       const double px = scan_(n, 0), py = scan_(n, 1);
@@ -348,19 +361,31 @@ class Search {
       if (v >= lo && v < hi_i && u >= lo && u < hi_j) out[m++] = {floor_int(v), floor_int(u)};
     }
     count_ = m;
+    at_ = out;
+    if (keep_) counts_[static_cast<std::size_t>(k)] = static_cast<std::int64_t>(m);
   }
 
-  // Sum of level h over the current heading's cells shifted by (a, b) cells.
-  std::int64_t score(int h, int a, int b) const {
+  // Sum of level h over the current heading's cells shifted by (a, b) cells. Given a
+  // `floor`, the sum may stop early, below the floor, as soon as the points left (kOne at
+  // most each) cannot lift it to the floor: a node below min_score is dropped whatever its
+  // exact bound, and a sum that reaches the floor is always exact.
+  std::int64_t score(int h, int a, int b, std::int64_t floor = -1) const {
     const LevelView& L = levels_[static_cast<std::size_t>(h)];
     const std::int64_t di = b + L.pad, dj = a + L.pad;
     const auto rows = static_cast<std::uint64_t>(L.rows), cols = static_cast<std::uint64_t>(L.cols);
     std::int64_t sum = 0;
     const std::uint16_t* cells = L.cells;
-    const std::array<std::int32_t, 2>* p = cells_.data();
-    for (std::size_t n = 0; n < count_; ++n) {
-      const auto i = static_cast<std::uint64_t>(p[n][0] + di), j = static_cast<std::uint64_t>(p[n][1] + dj);
-      if (i < rows && j < cols) sum += cells[i * cols + j];
+    const std::array<std::int32_t, 2>* p = at_;
+    constexpr std::size_t kChunk = 32;  // points between checks of the floor
+    std::int64_t left = static_cast<std::int64_t>(count_) * CorrelationGrid::kOne;
+    for (std::size_t n0 = 0; n0 < count_; n0 += kChunk) {
+      const std::size_t n1 = std::min(count_, n0 + kChunk);
+      for (std::size_t n = n0; n < n1; ++n) {
+        const auto i = static_cast<std::uint64_t>(p[n][0] + di), j = static_cast<std::uint64_t>(p[n][1] + dj);
+        if (i < rows && j < cols) sum += cells[i * cols + j];
+      }
+      left -= static_cast<std::int64_t>(n1 - n0) * CorrelationGrid::kOne;
+      if (sum + left < floor) return sum;  // cannot reach the floor: below it, as the exact sum
     }
     return sum;
   }
@@ -399,7 +424,13 @@ class Search {
   double step_ = 0.0, total_ = 1.0, min_score_ = 0.0;
   std::int64_t threshold_ = -1;
   std::vector<LevelView> levels_;
-  std::vector<std::array<std::int32_t, 2>> cells_;  // the current heading's cells: the first count_
+  static constexpr std::size_t kMaxKeptCells = std::size_t(1) << 24;  // 128 MiB of cells
+  // The scan's cells per heading (rows() slots each when kept, else one heading's); the
+  // current heading's are the count_ from at_; counts_[k] < 0: heading k not computed yet.
+  std::vector<std::array<std::int32_t, 2>> cells_;
+  std::vector<std::int64_t> counts_;
+  const std::array<std::int32_t, 2>* at_ = nullptr;
+  bool keep_ = false;
   std::size_t count_ = 0;
 };
 
@@ -427,7 +458,7 @@ CorrelativeResult match(const CorrelationGrid& grid, const PointsRef& scan, cons
     search.discretise(k);
     for (int a = -w; a <= w; a += block)
       for (int b = -w; b <= w; b += block) {
-        const std::int64_t bound = search.score(depth, a, b);
+        const std::int64_t bound = search.score(depth, a, b, threshold);
         ++scored;
         if (bound >= threshold)
           open.push_back({bound, k, static_cast<std::int16_t>(a), static_cast<std::int16_t>(b),
@@ -446,7 +477,7 @@ CorrelativeResult match(const CorrelationGrid& grid, const PointsRef& scan, cons
       for (int db = 0; db <= half; db += half) {
         const int a = node.a + da, b = node.b + db;
         if (a > w || b > w) continue;
-        const std::int64_t bound = search.score(h, a, b);
+        const std::int64_t bound = search.score(h, a, b, threshold);
         ++scored;
         if (bound < threshold) continue;
         open.push_back({bound, node.heading, static_cast<std::int16_t>(a), static_cast<std::int16_t>(b),
