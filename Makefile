@@ -103,25 +103,22 @@ fuzz: fuzz-build
 	$(call run_fuzz,$(FUZZ_LONG_SECONDS))
 
 # ---------------------------------------------------------------- lint and format
-# `make lint`: ruff's lint rules (pyproject.toml) on all Python, and the formatters in check
-# mode on LINT_FORMAT_FILES only. The tree has not been formatted in bulk yet: once
-# `make format` has run over everything, LINT_FORMAT_FILES becomes every file
-# (see CONTRIBUTING.md). `make format` formats every Python and C++ file.
+# `make lint`: ruff's lint rules (pyproject.toml) and ruff's formatter in check mode on all
+# Python; clang-format in check mode on LINT_FORMAT_FILES (the C++ has not been formatted in
+# bulk yet: once it has, that list becomes every C++ file; see CONTRIBUTING.md).
+# `make format` formats every Python and C++ file.
 PY_DIRS := python tests bench
 CXX_FILES = $(shell git ls-files 'cpp/*.cpp' 'cpp/*.hpp' 'python/bindings/*.cpp' 'python/bindings/*.hpp' \
                 'firmware/*.cpp' 'firmware/*.hpp' 'firmware/*.h' 'firmware/*.ino' 2>/dev/null)
 LINT_FORMAT_FILES ?= \
-  python/lidarmap/core/_poses.py python/lidarmap/core/defaults.py \
-  tests/test_readme.py tests/test_one_of_each.py \
   cpp/include/lidarmap/se2.hpp cpp/include/lidarmap/types.hpp cpp/include/lidarmap/kdtree.hpp \
   cpp/tests/synthetic.hpp cpp/tests/test_kdtree.cpp cpp/tests/test_raycast.cpp
-LINT_PY  = $(filter %.py,$(LINT_FORMAT_FILES))
 LINT_CXX = $(filter-out %.py,$(LINT_FORMAT_FILES))
 
 lint: setup
 	$(call ensure_apt,$(LINT_APT_PACKAGES))
 	$(VENV)/bin/ruff check $(PY_DIRS)
-	$(if $(LINT_PY),$(VENV)/bin/ruff format --check $(LINT_PY))
+	$(VENV)/bin/ruff format --check $(PY_DIRS)
 	$(if $(LINT_CXX),clang-format --dry-run -Werror $(LINT_CXX))
 
 format: setup

@@ -12,6 +12,7 @@ scores are equal. One core, one thread.
 
 Run: python bench/bench_correlative.py [--repeats N] [--full]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,8 +40,18 @@ def floor_plan() -> np.ndarray:
 
     s += box(-10, -10, 10, 10)
     # Interior walls with doorways.
-    s += [(-10, 0, -6, 0), (-4.8, 0, 1, 0), (2.2, 0, 10, 0), (0, -10, 0, -4), (0, -2.8, 0, 0),
-          (3, 0, 3, 4), (3, 5.2, 3, 10), (-5, 4, -5, 10), (6, -10, 6, -6), (6, -4.5, 6, 0)]
+    s += [
+        (-10, 0, -6, 0),
+        (-4.8, 0, 1, 0),
+        (2.2, 0, 10, 0),
+        (0, -10, 0, -4),
+        (0, -2.8, 0, 0),
+        (3, 0, 3, 4),
+        (3, 5.2, 3, 10),
+        (-5, 4, -5, 10),
+        (6, -10, 6, -6),
+        (6, -4.5, 6, 0),
+    ]
     # Furniture and pillars.
     s += box(-8, -8, -6.8, -7.2) + box(-3, -6, -1.5, -5.2) + box(7, 6, 9, 7) + box(-8.5, 6, -7.7, 8.5)
     s += box(1, 6, 1.4, 6.4) + box(-2, 2, -1.6, 2.4) + box(8, -3, 8.5, -2.5)
@@ -90,8 +101,10 @@ def main() -> None:
         levels_ms[depth], _ = timed(lambda: CorrelativeMatcher(pts, resolution=RES)._grid.level(depth), args.repeats)
         levels_ms[depth] -= build_ms
     m._grid.level(8)
-    print(f"submap: {len(pts)} points, {m.shape[0]} x {m.shape[1]} cells of {RES} m: field {build_ms:.1f} ms; "
-          f"levels 1-5 {levels_ms[5]:.1f} ms, 1-7 {levels_ms[7]:.1f} ms (once per grid, on the first match)")
+    print(
+        f"submap: {len(pts)} points, {m.shape[0]} x {m.shape[1]} cells of {RES} m: field {build_ms:.1f} ms; "
+        f"levels 1-5 {levels_ms[5]:.1f} ms, 1-7 {levels_ms[7]:.1f} ms (once per grid, on the first match)"
+    )
 
     for name, offset, lw, aw in (("local", (0.3, -0.2, 0.2), 0.5, 0.35), ("lost", (2.0, -1.5, None), 3.0, math.pi)):
         for pose in POSES:
@@ -107,15 +120,21 @@ def main() -> None:
                 note, equal = "", "equal" if ex.score == bb.score else f"DIFFERENT ({ex.score})"
             else:  # a slice of the headings around the best, scaled
                 sl = 0.1
-                ex_ms, ex = timed(lambda: m.match(scan, [centre[0], centre[1], bb.pose[2]], lw, sl,
-                                                  angular_step=bb.angular_step, exhaustive=True), 1)
+                ex_ms, ex = timed(
+                    lambda: m.match(
+                        scan, [centre[0], centre[1], bb.pose[2]], lw, sl, angular_step=bb.angular_step, exhaustive=True
+                    ),
+                    1,
+                )
                 ex_ms *= bb.headings / ex.headings
                 note = f" (scaled from {ex.headings} of {bb.headings} headings)"
                 equal = "equal on the slice" if ex.score == bb.score else f"slice best {ex.score:.4f}"
-            print(f"{name:5s} {len(scan)} pts, {bb.headings} headings x {(2 * bb.linear_cells + 1) ** 2} translations, "
-                  f"depth {bb.depth}: B&B {bb_ms:.2f} ms ({bb.candidates} nodes), exhaustive {ex_ms:.0f} ms{note}, "
-                  f"ratio {ex_ms / bb_ms:.0f}x, scores {equal}; error {100 * err:.1f} cm, "
-                  f"{math.degrees(herr):.2f} deg, score {bb.score:.3f}")
+            print(
+                f"{name:5s} {len(scan)} pts, {bb.headings} headings x {(2 * bb.linear_cells + 1) ** 2} translations, "
+                f"depth {bb.depth}: B&B {bb_ms:.2f} ms ({bb.candidates} nodes), exhaustive {ex_ms:.0f} ms{note}, "
+                f"ratio {ex_ms / bb_ms:.0f}x, scores {equal}; error {100 * err:.1f} cm, "
+                f"{math.degrees(herr):.2f} deg, score {bb.score:.3f}"
+            )
 
 
 if __name__ == "__main__":

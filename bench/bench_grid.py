@@ -21,6 +21,7 @@ no-return beams clearing free space; prints the grid's box, tiles and memory.
 
 Run: python bench/bench_grid.py [--repeats N] [--campus CELL]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -105,7 +106,9 @@ def time_against_plain(scans, resolution: float, size: float, repeats: int) -> t
             grid.insert(pose, q)
         ours.append(time.perf_counter() - t0)
         buf = np.zeros(grid.shape)
-        plain.append(_core.insert_plain(buf, grid.origin[0], grid.origin[1], resolution, poses, pts, l_occ, l_free, 10.0))
+        plain.append(
+            _core.insert_plain(buf, grid.origin[0], grid.origin[1], resolution, poses, pts, l_occ, l_free, 10.0)
+        )
     return min(ours), min(plain), bool(np.array_equal(buf, grid.log_odds))
 
 
@@ -126,14 +129,19 @@ def plain_table(scans, repeats: int) -> bool:
     print("| scans | cell | plain C++ loop (ms) | lidarmap insert (ms) | ratio | identical cells |")
     print("| --- | --- | --- | --- | --- | --- |")
     ok = True
-    cases = [("room, 600 beams <= 1 m", scans, SIZE, 0.04), ("room, 600 beams <= 1 m", scans, SIZE, 0.01),
-             ("361 beams, 2-8 m", long_scans(np.random.default_rng(3)), 20.0, 0.05)]
+    cases = [
+        ("room, 600 beams <= 1 m", scans, SIZE, 0.04),
+        ("room, 600 beams <= 1 m", scans, SIZE, 0.01),
+        ("361 beams, 2-8 m", long_scans(np.random.default_rng(3)), 20.0, 0.05),
+    ]
     for name, sc, size, res in cases:
         ours, plain, same = time_against_plain(sc, res, size, repeats)
         ok &= same
         n = len(sc)
-        print(f"| {name} | {res * 1000:.0f} mm | {plain / n * 1e3:.4f} | {ours / n * 1e3:.4f} | {ours / plain:.2f}x | "
-              f"{'yes' if same else 'NO'} |")
+        print(
+            f"| {name} | {res * 1000:.0f} mm | {plain / n * 1e3:.4f} | {ours / n * 1e3:.4f} | {ours / plain:.2f}x | "
+            f"{'yes' if same else 'NO'} |"
+        )
     return ok
 
 
@@ -167,6 +175,7 @@ def time_walk(scans, resolution: float, repeats: int) -> tuple[float, float, str
 
 def campus_world(size: float = 200.0) -> np.ndarray:
     """Segments (N, 4) m: a fence round [0, size]^2 and 4 x 4 square buildings of 30 m."""
+
     def square(x0, y0, x1, y1):
         return [(x0, y0, x1, y0), (x1, y0, x1, y1), (x1, y1, x0, y1), (x0, y1, x0, y0)]
 
@@ -216,26 +225,33 @@ def campus(resolution: float) -> None:
     mem = mem if mem is not None else np.asarray(grid.log_odds).nbytes
     tiles = getattr(grid, "tile_count", None)
     dense = rows * cols * 8
-    print(f"Campus 200 m x 200 m, {len(poses)} scans of {len(angles)} beams (<= {max_range:g} m) along "
-          f"{0.5 * len(poses):.0f} m of streets, {resolution * 1000:g} mm cells: {t:.1f} s "
-          f"({t / len(poses) * 1e3:.2f} ms per scan)")
-    print(f"  box {rows} x {cols} cells ({cols * resolution:.1f} m x {rows * resolution:.1f} m; dense {dense / 2**20:.0f} MiB), "
-          f"{'' if tiles is None else f'{tiles} tiles, '}grid memory {mem / 2**20:.1f} MiB")
+    print(
+        f"Campus 200 m x 200 m, {len(poses)} scans of {len(angles)} beams (<= {max_range:g} m) along "
+        f"{0.5 * len(poses):.0f} m of streets, {resolution * 1000:g} mm cells: {t:.1f} s "
+        f"({t / len(poses) * 1e3:.2f} ms per scan)"
+    )
+    print(
+        f"  box {rows} x {cols} cells ({cols * resolution:.1f} m x {rows * resolution:.1f} m; dense {dense / 2**20:.0f} MiB), "
+        f"{'' if tiles is None else f'{tiles} tiles, '}grid memory {mem / 2**20:.1f} MiB"
+    )
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20, help="runs over the scans for lidarmap (default 20)")
-    ap.add_argument("--campus", type=float, default=None, metavar="CELL",
-                    help="only the simulated 200 m campus at CELL m cells")
+    ap.add_argument(
+        "--campus", type=float, default=None, metavar="CELL", help="only the simulated 200 m campus at CELL m cells"
+    )
     args = ap.parse_args()
     if args.campus is not None:
         campus(args.campus)
         return 0
     scans = make_scans(np.random.default_rng(2025))
     n_points = statistics.mean(len(p) for _, p in scans)
-    print(f"Grid update, {len(scans)} scans of {n_points:.0f} points (360 deg, <= 1 m, 10 mm noise) "
-          f"at {len(POSES)} poses, {SIZE:g} m grid; median ms per scan\n")
+    print(
+        f"Grid update, {len(scans)} scans of {n_points:.0f} points (360 deg, <= 1 m, 10 mm noise) "
+        f"at {len(POSES)} poses, {SIZE:g} m grid; median ms per scan\n"
+    )
     print("| cell | thesis Python loop (ms) | lidarmap (ms) | speed-up | identical cells |")
     print("| --- | --- | --- | --- | --- |")
     ok = True
@@ -244,8 +260,10 @@ def main() -> int:
         t_lm, got = time_lidarmap(scans, resolution, args.repeats)
         same = bool(np.array_equal(got, ref))
         ok &= same
-        print(f"| {resolution * 1000:.0f} mm | {t_py:.2f} | {t_lm:.4f} | {t_py / t_lm:.0f}x | "
-              f"{'yes' if same else 'NO'} ({got.size} cells) |")
+        print(
+            f"| {resolution * 1000:.0f} mm | {t_py:.2f} | {t_lm:.4f} | {t_py / t_lm:.0f}x | "
+            f"{'yes' if same else 'NO'} ({got.size} cells) |"
+        )
 
     ok &= plain_table(scans, args.repeats)
 
@@ -260,8 +278,10 @@ def main() -> int:
         print(f"| {resolution * 1000:.0f} mm | {t_fixed:.4f} | {t_grow:.4f} | {'yes' if same else 'NO'} |")
     walk = walk_scans(np.random.default_rng(7))
     t_scan, t_total, mem = time_walk(walk, 0.02, max(1, args.repeats // 5))
-    print(f"\nGrowable walk: {len(walk)} scans of {BEAMS} beams (<= 6.9 m) along a 60 m L-shaped path, 20 mm cells: "
-          f"median {t_scan:.3f} ms per scan, {t_total:.2f} s for the walk, grid memory {mem}")
+    print(
+        f"\nGrowable walk: {len(walk)} scans of {BEAMS} beams (<= 6.9 m) along a 60 m L-shaped path, 20 mm cells: "
+        f"median {t_scan:.3f} ms per scan, {t_total:.2f} s for the walk, grid memory {mem}"
+    )
     if not ok:
         print("\nThe maps differ: the benchmark is void.")
     return 0 if ok else 1

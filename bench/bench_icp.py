@@ -10,6 +10,7 @@ ratio within one run, and run it more than once.
 
     python bench/bench_icp.py [--pairs 200] [--repeat 3]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -88,7 +89,9 @@ def main(argv=None) -> int:
     base = "Open3D registration_icp (thesis)"
     base_med = np.median(times[base]) if base in times else None
     print(f"ICP on {args.pairs} synthetic pairs ({np.mean([len(s) for s in scans]):.0f} points, 10 mm noise)\n")
-    print("| method | median ms | p90 ms | speed-up vs Open3D | iterations (median) | trans. error median / p90 mm | rot. error median / p90 deg |")
+    print(
+        "| method | median ms | p90 ms | speed-up vs Open3D | iterations (median) | trans. error median / p90 mm | rot. error median / p90 deg |"
+    )
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for name in methods:
         t = np.array(times[name])

@@ -16,6 +16,7 @@ Run it pinned to one core (``taskset -c 0``) for the one-core figure. The X4's r
 lasts 125 ms at 8 Hz: the target is a p99 of 5 ms or less. The load average is printed with
 the figures: on a shared machine the tail is the other processes'.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -79,8 +80,10 @@ def log_latency(path: str, scans: int) -> tuple:
 
 def _row(name: str, t: np.ndarray) -> str:
     ms = t * 1e3
-    return (f"| {name} | {len(t)} | {np.percentile(ms, 50):.2f} | {np.percentile(ms, 99):.2f} | {ms.max():.2f} | "
-            f"{ms.mean():.2f} |")
+    return (
+        f"| {name} | {len(t)} | {np.percentile(ms, 50):.2f} | {np.percentile(ms, 99):.2f} | {ms.max():.2f} | "
+        f"{ms.mean():.2f} |"
+    )
 
 
 def main() -> int:

@@ -13,6 +13,7 @@
 4. Writing the text lines (the virtual robot's text mode): format_sample_lines against the
    per-sample f-string join it replaced, on the same samples, best of --repeat.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,8 +41,11 @@ def stream(kind: str, n: int) -> bytes:
     out = []
     for i in range(0, n, 170):
         k = min(170, n - i)
-        out.append(proto.encode_lidar_samples(i // 170, 200 * i, np.radians(deg[i:i + k]), mm[i:i + k] / 1000.0,
-                                              sample_interval_us=200))
+        out.append(
+            proto.encode_lidar_samples(
+                i // 170, 200 * i, np.radians(deg[i : i + k]), mm[i : i + k] / 1000.0, sample_interval_us=200
+            )
+        )
     return b"".join(out)
 
 
@@ -141,20 +145,26 @@ def main() -> None:
     for kind in ("text", "framed"):
         blob = stream(kind, args.samples)
         rates[kind] = max(throughput(kind, blob, args.samples) for _ in range(args.repeat))
-        print(f"  {kind:7s} {rates[kind]:>12,.0f} samples/s  {len(blob) / args.samples:5.1f} bytes/sample  "
-              f"{rates[kind] / X4_RATE:6.0f}x the X4's 5000/s")
+        print(
+            f"  {kind:7s} {rates[kind]:>12,.0f} samples/s  {len(blob) / args.samples:5.1f} bytes/sample  "
+            f"{rates[kind] / X4_RATE:6.0f}x the X4's 5000/s"
+        )
     print(f"  framed / text: {rates['framed'] / rates['text']:.1f}x")
 
     runs = [reconnect_once() for _ in range(args.repeat)]
-    print(f"reconnection (median of {args.repeat}): data again {statistics.median(r[0] for r in runs) * 1000:.0f} ms "
-          f"after the robot is back; drop to new connection {statistics.median(r[1] for r in runs):.2f} s "
-          "(robot away 0.5 s)")
+    print(
+        f"reconnection (median of {args.repeat}): data again {statistics.median(r[0] for r in runs) * 1000:.0f} ms "
+        f"after the robot is back; drop to new connection {statistics.median(r[1] for r in runs):.2f} s "
+        "(robot away 0.5 s)"
+    )
     rtt, lag = latency()
     print(f"PING/PONG round trip {rtt * 1000:.2f} ms; command to robot obeying {lag * 1000:.2f} ms (median)")
     runs = [format_lines() for _ in range(args.repeat)]
     fast, slow = min(r[0] for r in runs), min(r[1] for r in runs)
-    print(f"text lines, 100000 samples: {fast * 1000:.1f} ms (per-sample loop {slow * 1000:.1f} ms, "
-          f"{slow / fast:.1f}x faster)")
+    print(
+        f"text lines, 100000 samples: {fast * 1000:.1f} ms (per-sample loop {slow * 1000:.1f} ms, "
+        f"{slow / fast:.1f}x faster)"
+    )
 
 
 if __name__ == "__main__":

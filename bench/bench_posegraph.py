@@ -11,6 +11,7 @@ apart the two solutions are.
 
 Run: python bench/bench_posegraph.py [--repeats N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,8 +45,12 @@ def make_graph(rng: np.random.Generator):
     edge = np.minimum((s // side).astype(int), 3)
     heading = edge * np.pi / 2
     corners = np.array([[0, 0], [side, 0], [side, side], [0, side]], dtype=float)
-    truth = np.column_stack([corners[edge] + (s - edge * side)[:, None] * np.column_stack([np.cos(heading), np.sin(heading)]),
-                             wrap_angle(heading)])
+    truth = np.column_stack(
+        [
+            corners[edge] + (s - edge * side)[:, None] * np.column_stack([np.cos(heading), np.sin(heading)]),
+            wrap_angle(heading),
+        ]
+    )
     d = np.linalg.norm(truth[:, None, :2] - truth[None, :, :2], axis=2)
     same = np.abs(wrap_angle(truth[:, None, 2] - truth[None, :, 2])) < 0.1
     later = np.arange(N_NODES)[None, :] > np.arange(N_NODES)[:, None] + 30
@@ -69,7 +74,9 @@ def errors_and_jacobians(x, i, j, z):
     cz, sz = np.cos(z[:, 2]), np.sin(z[:, 2])
     dt = x[j, :2] - x[i, :2]
     u = np.column_stack([ci * dt[:, 0] + si * dt[:, 1], -si * dt[:, 0] + ci * dt[:, 1]]) - z[:, :2]
-    e = np.column_stack([cz * u[:, 0] + sz * u[:, 1], -sz * u[:, 0] + cz * u[:, 1], wrap_angle(x[j, 2] - x[i, 2] - z[:, 2])])
+    e = np.column_stack(
+        [cz * u[:, 0] + sz * u[:, 1], -sz * u[:, 0] + cz * u[:, 1], wrap_angle(x[j, 2] - x[i, 2] - z[:, 2])]
+    )
     RzT = np.stack([np.stack([cz, sz], -1), np.stack([-sz, cz], -1)], 1)
     RiT = np.stack([np.stack([ci, si], -1), np.stack([-si, ci], -1)], 1)
     dRiT = np.stack([np.stack([-si, ci], -1), np.stack([-ci, -si], -1)], 1)
@@ -113,7 +120,9 @@ def numpy_gauss_newton(x0, i, j, z, info, max_iterations=20):
             rows.append((3 * a[ok, None, None] + rr).ravel())
             cols.append((3 * b[ok, None, None] + cc).ravel())
             vals.append(Hb.ravel())
-        H = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n)).tocsc()
+        H = sp.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n)
+        ).tocsc()
         dx = spsolve(H, -g)
         x[1:] += dx.reshape(-1, 3)
         x[1:, 2] = wrap_angle(x[1:, 2])
@@ -137,8 +146,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     truth, chain, i, j, z, info = make_graph(np.random.default_rng(0))
-    print(f"graph: {len(chain)} nodes, {len(i)} edges; odometry-only max position error "
-          f"{np.linalg.norm(chain[:, :2] - truth[:, :2], axis=1).max():.3f} m")
+    print(
+        f"graph: {len(chain)} nodes, {len(i)} edges; odometry-only max position error "
+        f"{np.linalg.norm(chain[:, :2] - truth[:, :2], axis=1).max():.3f} m"
+    )
 
     ours, base = [], []
     for _ in range(args.repeats):
@@ -155,13 +166,17 @@ def main() -> None:
 
     x = g.poses
     mo, mb = statistics.median(ours) * 1e3, statistics.median(base) * 1e3
-    print(f"lidarmap.PoseGraph.optimize : {mo:8.2f} ms  ({r.iterations} iterations, chi2 {r.initial_chi2:.4g} -> {r.final_chi2:.6g}, "
-          f"converged {r.converged})")
+    print(
+        f"lidarmap.PoseGraph.optimize : {mo:8.2f} ms  ({r.iterations} iterations, chi2 {r.initial_chi2:.4g} -> {r.final_chi2:.6g}, "
+        f"converged {r.converged})"
+    )
     print(f"NumPy/SciPy Gauss-Newton    : {mb:8.2f} ms  (chi2 -> {chi2_b:.6g})")
     print(f"ratio                       : {mb / mo:8.1f} x faster")
     print(f"building the graph (add_nodes + add_edges of arrays): {t_build * 1e3:.2f} ms")
-    print(f"max position difference between the two solutions: {np.abs(x[:, :2] - xb[:, :2]).max():.2e} m; "
-          f"max error to the truth {np.linalg.norm(x[:, :2] - truth[:, :2], axis=1).max():.4f} m")
+    print(
+        f"max position difference between the two solutions: {np.abs(x[:, :2] - xb[:, :2]).max():.2e} m; "
+        f"max error to the truth {np.linalg.norm(x[:, :2] - truth[:, :2], axis=1).max():.4f} m"
+    )
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ the requirement is at least 100x for the thesis scenarios and 20x for the office
 N runs. Then the ray caster on the office world: the uniform grid in C++ against the
 brute-force C++ caster and a brute-force NumPy caster, same rays, measured in this run.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,14 +35,14 @@ def numpy_cast(segments: np.ndarray, origins: np.ndarray, angles: np.ndarray, ma
     out = np.empty(len(angles))
     a, e = segments[None, :, :2], (segments[:, 2:] - segments[:, :2])[None]
     for i in range(0, len(angles), 2000):
-        d = np.column_stack([np.cos(angles[i:i + 2000]), np.sin(angles[i:i + 2000])])[:, None, :]
-        w = a - origins[i:i + 2000, None, :]
+        d = np.column_stack([np.cos(angles[i : i + 2000]), np.sin(angles[i : i + 2000])])[:, None, :]
+        w = a - origins[i : i + 2000, None, :]
         den = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (w[..., 0] * e[..., 1] - w[..., 1] * e[..., 0]) / den
             s = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / den
         ok = (den != 0) & (s >= -1e-12) & (s <= 1 + 1e-12) & (t >= 0) & (t <= max_range)
-        out[i:i + 2000] = np.where(ok, t, np.inf).min(axis=1)
+        out[i : i + 2000] = np.where(ok, t, np.inf).min(axis=1)
     return out
 
 
@@ -71,12 +72,18 @@ def main() -> None:
     numpy_time = best_of(lambda: numpy_cast(world.segments, origins, angles, 10.0), 1)
     r_grid, _ = caster.cast(origins, angles, 10.0)
     assert np.array_equal(r_grid, numpy_cast(world.segments, origins, angles, 10.0)), "casters disagree"
-    print(f"\nray casting, office world ({len(world.segments)} segments, grid {caster.shape[0]}x{caster.shape[1]}"
-          f" cells of {caster.cell_size:.2f} m), {n} rays")
+    print(
+        f"\nray casting, office world ({len(world.segments)} segments, grid {caster.shape[0]}x{caster.shape[1]}"
+        f" cells of {caster.cell_size:.2f} m), {n} rays"
+    )
     print(f"  C++ uniform grid    {grid * 1e3:8.1f} ms  {n / grid / 1e6:6.2f} M rays/s")
-    print(f"  C++ brute force     {brute * 1e3:8.1f} ms  {n / brute / 1e6:6.2f} M rays/s   grid is {brute / grid:5.1f}x faster")
-    print(f"  NumPy brute force   {numpy_time * 1e3:8.1f} ms  {n / numpy_time / 1e6:6.2f} M rays/s   grid is "
-          f"{numpy_time / grid:5.1f}x faster")
+    print(
+        f"  C++ brute force     {brute * 1e3:8.1f} ms  {n / brute / 1e6:6.2f} M rays/s   grid is {brute / grid:5.1f}x faster"
+    )
+    print(
+        f"  NumPy brute force   {numpy_time * 1e3:8.1f} ms  {n / numpy_time / 1e6:6.2f} M rays/s   grid is "
+        f"{numpy_time / grid:5.1f}x faster"
+    )
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ Default log: MIT CSAIL under $LIDARMAP_DATA (``mit-csail/mit-csail.clf.gz``). Ne
 ``bench`` extra (open3d-cpu). Open3D runs with one OpenMP thread (``OMP_NUM_THREADS=1``),
 as lidarmap does.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -55,7 +56,9 @@ def thesis_method(log, times: np.ndarray) -> np.ndarray:
         r, a = np.asarray(s.ranges), np.asarray(s.angles)
         ok = np.isfinite(r) & (r > sensor.min_range) & (r < sensor.max_range)
         cloud = o3d.geometry.PointCloud()
-        cloud.points = o3d.utility.Vector3dVector(np.c_[r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok]), np.zeros(ok.sum())])
+        cloud.points = o3d.utility.Vector3dVector(
+            np.c_[r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok]), np.zeros(ok.sum())]
+        )
         if prev_odo is not None and s.odometry is not None:
             ekf.predict_odometry(_between(prev_odo, s.odometry), max(times[k] - times[k - 1], 0.0))
         prev_odo = s.odometry
@@ -71,8 +74,11 @@ def thesis_method(log, times: np.ndarray) -> np.ndarray:
 def lidarmap_pipeline(log, times: np.ndarray) -> Mapper:
     """lidarmap.pipeline.replay's loop over the parsed log (default preset, loop closure)."""
     cfg = adapt_to_sensor(MapperConfig.preset("default"), log.sensor)
-    start = log.reference_poses[0] if log.reference_poses is not None else (log.odometry[0] if log.odometry is not None
-                                                                           else (0.0, 0.0, 0.0))
+    start = (
+        log.reference_poses[0]
+        if log.reference_poses is not None
+        else (log.odometry[0] if log.odometry is not None else (0.0, 0.0, 0.0))
+    )
     m = Mapper(cfg, start=tuple(start))
     for k in range(len(log)):
         s = log[k]
@@ -105,11 +111,15 @@ def main() -> int:
             out, wall, cpu = timed(fn, log, times)
             if wall < best[name][0]:
                 best[name] = (wall, cpu, out)
-    print(f"{Path(args.log).name}: {len(log)} scans, {duration:.1f} s of data (read in {read_s:.2f} s); "
-          f"fastest of {args.repeats}, load average {os.getloadavg()[0]:.1f}\n")
+    print(
+        f"{Path(args.log).name}: {len(log)} scans, {duration:.1f} s of data (read in {read_s:.2f} s); "
+        f"fastest of {args.repeats}, load average {os.getloadavg()[0]:.1f}\n"
+    )
     print("| method | processing s | CPU s | real-time factor |\n| --- | --- | --- | --- |")
-    labels = {"thesis": "thesis's method (Open3D scan to scan + EKF, no map)",
-              "lidarmap": "lidarmap replay (scan to map, grid, loop closure)"}
+    labels = {
+        "thesis": "thesis's method (Open3D scan to scan + EKF, no map)",
+        "lidarmap": "lidarmap replay (scan to map, grid, loop closure)",
+    }
     for name in ("thesis", "lidarmap"):
         wall, cpu, _ = best[name]
         print(f"| {labels[name]} | {wall:.2f} | {cpu:.2f} | {duration / wall:.0f}x |")
@@ -119,8 +129,10 @@ def main() -> int:
 
         rel = read_relations(args.relations)
         m = best["lidarmap"][2]
-        print(f"relation error: thesis's method {relation_error(best['thesis'][2], rel).translation_mean_m:.3f} m, "
-              f"lidarmap loop-closed {relation_error(m.optimized, rel).translation_mean_m:.4f} m")
+        print(
+            f"relation error: thesis's method {relation_error(best['thesis'][2], rel).translation_mean_m:.3f} m, "
+            f"lidarmap loop-closed {relation_error(m.optimized, rel).translation_mean_m:.4f} m"
+        )
     return 0
 
 

@@ -11,6 +11,7 @@ and the first simplex's vertices all at once: with one run per core the ratio ap
 the number of cores on a quiet machine; with a single run only the first simplex is
 parallel. The machine's load average is printed with the figures.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,16 +36,24 @@ def main() -> int:
     for jobs in (1, args.jobs):
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        out[jobs] = (tune(runs, budget=1e9, max_evals=args.max_evals, progress=False, jobs=jobs),
-                     time.perf_counter() - t0, load)
+        out[jobs] = (
+            tune(runs, budget=1e9, max_evals=args.max_evals, progress=False, jobs=jobs),
+            time.perf_counter() - t0,
+            load,
+        )
     (a, ta, la), (b, tb, lb) = out[1], out[args.jobs]
-    same = ([h.values for h in a.history] == [h.values for h in b.history]
-            and [h.ates for h in a.history] == [h.ates for h in b.history])
+    same = [h.values for h in a.history] == [h.values for h in b.history] and [h.ates for h in a.history] == [
+        h.ates for h in b.history
+    ]
     print(f"{args.scenario}, seeds {seeds}, {args.duration:g} s each, {len(a.history)} evaluations")
-    print(f"| jobs | wall s | load average at start |\n| --- | --- | --- |\n| 1 | {ta:.1f} | {la:.1f} |\n"
-          f"| {args.jobs} | {tb:.1f} | {lb:.1f} |")
-    print(f"speed-up {ta / tb:.2f}x; same steps and result: {'yes' if same else 'NO'}; "
-          f"best ATE {a.best.ate:.4f} m / {b.best.ate:.4f} m")
+    print(
+        f"| jobs | wall s | load average at start |\n| --- | --- | --- |\n| 1 | {ta:.1f} | {la:.1f} |\n"
+        f"| {args.jobs} | {tb:.1f} | {lb:.1f} |"
+    )
+    print(
+        f"speed-up {ta / tb:.2f}x; same steps and result: {'yes' if same else 'NO'}; "
+        f"best ATE {a.best.ate:.4f} m / {b.best.ate:.4f} m"
+    )
     return 0 if same else 1
 
 

@@ -20,6 +20,7 @@ configuration, and writes
 matching alone). It is the regression net of the mapper: run it before and after every
 change to mapping.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,10 +43,10 @@ REPO = Path(__file__).resolve().parents[1]
 @dataclass(frozen=True)
 class Dataset:
     name: str
-    log: str                        # path relative to the data directory
+    log: str  # path relative to the data directory
     relations: Optional[str] = None
     reference_map: Optional[str] = None
-    x4: bool = False                # the thesis's sensor family: >= 90 % aligned is the target
+    x4: bool = False  # the thesis's sensor family: >= 90 % aligned is the target
 
 
 DATASETS = [
@@ -55,10 +56,16 @@ DATASETS = [
     Dataset("aces", "aces/aces-corrected.log.gz"),
     Dataset("seattle", "radish/seattle-corrected.log.gz", reference_map="radish/seattle-corrected.png"),
     Dataset("acapulco", "radish/acapulco-corrected.log.gz", reference_map="radish/acapulco-corrected.png"),
-    Dataset("infinite-corridor", "radish/infinite-corridor-corrected.log.gz",
-            reference_map="radish/infinite-corridor-corrected.png"),
-    Dataset("freiburg-campus", "radish/freiburg-campus-corrected.log.gz",
-            reference_map="radish/freiburg-campus-corrected.png"),
+    Dataset(
+        "infinite-corridor",
+        "radish/infinite-corridor-corrected.log.gz",
+        reference_map="radish/infinite-corridor-corrected.png",
+    ),
+    Dataset(
+        "freiburg-campus",
+        "radish/freiburg-campus-corrected.log.gz",
+        reference_map="radish/freiburg-campus-corrected.png",
+    ),
     Dataset("orebro", "radish/orebro-corrected.log.gz", reference_map="radish/orebro-corrected.png"),
     Dataset("belgioioso", "radish/belgioioso-corrected.log.gz", reference_map="radish/belgioioso-corrected.png"),
     Dataset("breezyslam-exp2", "breezyslam/exp2.dat.gz"),
@@ -97,8 +104,9 @@ def distinct_cells(log, trajectory: np.ndarray, mapper_cfg, cell: float = 0.05) 
     keys = []
     for k in range(min(len(log), len(trajectory))):
         s = log[k]
-        pts = polar_to_cartesian(s.ranges, s.angles, min_range=mapper_cfg.scan.min_range,
-                                 max_range=mapper_cfg.scan.max_range)
+        pts = polar_to_cartesian(
+            s.ranges, s.angles, min_range=mapper_cfg.scan.min_range, max_range=mapper_cfg.scan.max_range
+        )
         if len(pts) == 0:
             continue
         # the mapper's trajectory is the sensor's; place the points with it
@@ -138,9 +146,16 @@ def run_one(ds: Dataset, root: Path, out: Path, preset: str, config: Optional[st
     m = run.mapper
     st = m.stats
     n = st.revolutions
-    row.update(scans=n, aligned=st.aligned, rejected=st.rejected, keyframes=st.keyframes,
-               closures=st.loop_closures, relocalisations=st.relocalisations, wall_s=wall,
-               duration_s=float(run.info.get("duration_s", 0.0)))
+    row.update(
+        scans=n,
+        aligned=st.aligned,
+        rejected=st.rejected,
+        keyframes=st.keyframes,
+        closures=st.loop_closures,
+        relocalisations=st.relocalisations,
+        wall_s=wall,
+        duration_s=float(run.info.get("duration_s", 0.0)),
+    )
     row["aligned_pct"] = 100.0 * st.aligned_fraction
     clock = run.info.get("clock")
     row["stamps"] = "order" if clock is not None and not clock.trusted else "log"
@@ -176,9 +191,12 @@ def run_one(ds: Dataset, root: Path, out: Path, preset: str, config: Optional[st
     d.mkdir(parents=True, exist_ok=True)
     prob = m.grid.probability()
     np.save(d / "probability.npy", prob.astype(np.float16))
-    meta = {"origin": list(m.grid.origin), "resolution": m.grid.resolution,
-            "trajectory": (m.optimized if m.optimized is not None else m.corrected)[:, 1:3].tolist(),
-            "groundtruth": None if gt is None else gt[:, 1:3].tolist()}
+    meta = {
+        "origin": list(m.grid.origin),
+        "resolution": m.grid.resolution,
+        "trajectory": (m.optimized if m.optimized is not None else m.corrected)[:, 1:3].tolist(),
+        "groundtruth": None if gt is None else gt[:, 1:3].tolist(),
+    }
     (d / "meta.json").write_text(json.dumps(meta))
     return row
 
@@ -194,8 +212,10 @@ def _fmt(v, digits=3):
 
 
 def table(rows: List[Dict]) -> str:
-    head = ("| log | scans | aligned | real time | ATE odometry | ATE corrected | ATE loop-closed | "
-            "relations corrected / loop-closed | cells odometry / corrected / loop-closed | note |")
+    head = (
+        "| log | scans | aligned | real time | ATE odometry | ATE corrected | ATE loop-closed | "
+        "relations corrected / loop-closed | cells odometry / corrected / loop-closed | note |"
+    )
     lines = [head, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- | --- |"]
     for r in rows:
         if "error" in r:
@@ -212,9 +232,11 @@ def table(rows: List[Dict]) -> str:
             note += f", {r['relocalisations']} relocalisations"
         if r.get("warnings"):
             note += f", {len(r['warnings'])} warning(s)"
-        lines.append(f"| {r['name']} | {r['scans']} | {r['aligned_pct']:.1f} % | {_fmt(r['rtf'], 0) + ('x' if math.isfinite(r['rtf']) else '')} | "
-                     f"{_fmt(r.get('ate_odometry'))} | {_fmt(r.get('ate_corrected'))} | {_fmt(r.get('ate_loop-closed'))} | "
-                     f"{rel} | {cells} | {note} |")
+        lines.append(
+            f"| {r['name']} | {r['scans']} | {r['aligned_pct']:.1f} % | {_fmt(r['rtf'], 0) + ('x' if math.isfinite(r['rtf']) else '')} | "
+            f"{_fmt(r.get('ate_odometry'))} | {_fmt(r.get('ate_corrected'))} | {_fmt(r.get('ate_loop-closed'))} | "
+            f"{rel} | {cells} | {note} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -237,7 +259,7 @@ def contact_sheet(rows: List[Dict], root: Path, out: Path) -> Path:
         seen = prob != 0.5
         rws, cls = np.nonzero(seen.any(axis=1))[0], np.nonzero(seen.any(axis=0))[0]
         if len(rws):
-            prob = prob[rws[0]:rws[-1] + 1, cls[0]:cls[-1] + 1]
+            prob = prob[rws[0] : rws[-1] + 1, cls[0] : cls[-1] + 1]
             x0, y0 = x0 + cls[0] * res, y0 + rws[0] * res
         ext = (x0, x0 + prob.shape[1] * res, y0, y0 + prob.shape[0] * res)
         ax = ax_row[0]

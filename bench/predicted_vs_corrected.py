@@ -9,6 +9,7 @@ mapped with the default preset, and the ATE (lidarmap.accuracy.metrics.trajector
 the predicted, corrected and loop-closed trajectories printed as a Markdown table, with the
 RMSE of their headings against the truth (a turn in place shows only there).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,8 +50,10 @@ def main() -> None:
     ap.add_argument("--preset", default="default")
     a = ap.parse_args()
     seeds = [int(s) for s in a.seeds.split(",")]
-    print(f"robot {a.robot}, preset {a.preset}: ATE predicted / corrected / loop-closed, m; "
-          "heading RMSE predicted / corrected, deg")
+    print(
+        f"robot {a.robot}, preset {a.preset}: ATE predicted / corrected / loop-closed, m; "
+        "heading RMSE predicted / corrected, deg"
+    )
     print("| scenario | " + " | ".join(f"seed {s}" for s in seeds) + " | corrected < predicted |")
     print("| --- |" + " --- |" * (len(seeds) + 1))
     t0 = time.perf_counter()
@@ -59,8 +62,10 @@ def main() -> None:
         for s in seeds:
             r = measure(name, s, a.robot, a.preset)
             wins += r["corrected"] < r["predicted"]
-            cells.append(f"{r['predicted']:.4f} / {r['corrected']:.4f} / {r['optimized']:.4f}; "
-                         f"{np.degrees(r['predicted_heading']):.1f}° / {np.degrees(r['corrected_heading']):.1f}°")
+            cells.append(
+                f"{r['predicted']:.4f} / {r['corrected']:.4f} / {r['optimized']:.4f}; "
+                f"{np.degrees(r['predicted_heading']):.1f}° / {np.degrees(r['corrected_heading']):.1f}°"
+            )
         print(f"| {name} | " + " | ".join(cells) + f" | {wins} of {len(seeds)} |", flush=True)
     print(f"({time.perf_counter() - t0:.0f} s)")
 

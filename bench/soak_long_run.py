@@ -12,6 +12,7 @@ consumed, and the client's memory growth after the first ``--settle`` s of robot
 
 Run: python bench/soak_long_run.py [--sim-seconds 3600] [--rate 10] [--every 10]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -76,8 +77,15 @@ def client(args) -> int:
 
 def _report(wall, t, mapper, fed, link, final=None) -> None:
     mapper.keyframes.compact()
-    row = {"wall": wall, "robot_t": t, "client_mb": rss_mb(), "revolutions": mapper.stats.revolutions,
-           "keyframes": mapper.stats.keyframes, "store_mb": mapper.keyframes.nbytes / 1e6, "mapped": fed}
+    row = {
+        "wall": wall,
+        "robot_t": t,
+        "client_mb": rss_mb(),
+        "revolutions": mapper.stats.revolutions,
+        "keyframes": mapper.stats.keyframes,
+        "store_mb": mapper.keyframes.nbytes / 1e6,
+        "mapped": fed,
+    }
     if final:
         row.update(final)
     print(json.dumps(row), flush=True)
@@ -111,16 +119,30 @@ def main() -> int:
         record = Path(tmp) / "soak.lmlog"
         rows = []
         with CountingServer(load_scenario("office-loop").simulator(seed=0), port=0, rate=args.rate) as server:
-            cmd = [sys.executable, __file__, "--client", "--port", str(server.port), "--record", str(record),
-                   "--sim-seconds", str(args.sim_seconds), "--every", str(args.every)]
+            cmd = [
+                sys.executable,
+                __file__,
+                "--client",
+                "--port",
+                str(server.port),
+                "--record",
+                str(record),
+                "--sim-seconds",
+                str(args.sim_seconds),
+                "--every",
+                str(args.every),
+            ]
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
             print("   wall s  robot s  server MB  client MB  revolutions  keyframes  store MB", flush=True)
             for line in proc.stdout:
                 row = json.loads(line)
                 row["server_mb"] = rss_mb()
                 rows.append(row)
-                print(f"{row['wall']:9.0f} {row['robot_t']:8.0f} {row['server_mb']:10.1f} {row['client_mb']:10.1f} "
-                      f"{row['revolutions']:12d} {row['keyframes']:10d} {row['store_mb']:9.2f}", flush=True)
+                print(
+                    f"{row['wall']:9.0f} {row['robot_t']:8.0f} {row['server_mb']:10.1f} {row['client_mb']:10.1f} "
+                    f"{row['revolutions']:12d} {row['keyframes']:10d} {row['store_mb']:9.2f}",
+                    flush=True,
+                )
             rc = proc.wait()
             sent = produced[0]
         recorded = len(read_log(record).lidar) if record.exists() else 0
@@ -132,13 +154,17 @@ def main() -> int:
     base = settled[0]
     growth = 100.0 * (last["client_mb"] - base["client_mb"]) / base["client_mb"]
     kept = last["received"] - last["discarded"]
-    print(f"LiDAR samples: produced {sent} (until the server stopped), received {last['received']} "
-          f"({last['discarded']} of them text lines sent before the switch to frames, discarded by design), "
-          f"recorded {recorded}, mapped {last['mapped']}; lost between received and recorded: {kept - recorded}")
-    print(f"client memory {base['client_mb']:.1f} MB at robot t = {base['robot_t']:.0f} s -> "
-          f"{last['client_mb']:.1f} MB at {last['robot_t']:.0f} s ({growth:+.1f} %); keyframe store "
-          f"{base['store_mb']:.2f} -> {last['store_mb']:.2f} MB; server {rows[0]['server_mb']:.1f} -> "
-          f"{last['server_mb']:.1f} MB")
+    print(
+        f"LiDAR samples: produced {sent} (until the server stopped), received {last['received']} "
+        f"({last['discarded']} of them text lines sent before the switch to frames, discarded by design), "
+        f"recorded {recorded}, mapped {last['mapped']}; lost between received and recorded: {kept - recorded}"
+    )
+    print(
+        f"client memory {base['client_mb']:.1f} MB at robot t = {base['robot_t']:.0f} s -> "
+        f"{last['client_mb']:.1f} MB at {last['robot_t']:.0f} s ({growth:+.1f} %); keyframe store "
+        f"{base['store_mb']:.2f} -> {last['store_mb']:.2f} MB; server {rows[0]['server_mb']:.1f} -> "
+        f"{last['server_mb']:.1f} MB"
+    )
     return 0
 
 

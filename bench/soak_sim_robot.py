@@ -11,6 +11,7 @@ accepted. Prints the sessions, the server deaths (0 or 1) and the legitimate cli
 
 Run: python bench/soak_sim_robot.py [--sessions N] [--seconds S]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,11 +54,15 @@ def main() -> int:
             rate = len(got.lidar) / (time.monotonic() - w0)
             link.command(1)
             accepted = wait_until(lambda: link.stats()["acks"]["accepted"] >= 1, 2.0)
-    print(f"{n} hostile sessions ({args.sessions} of each of {len(KINDS)} kinds) in {elapsed:.1f} s; "
-          f"server deaths: {deaths}; server errors: {s['server_errors']}, client errors: {s['client_errors']}, "
-          f"stalled clients dropped: {s['stalled_clients']}")
-    print(f"legitimate client afterwards: {rate:.0f} LiDAR samples/s over {args.seconds:g} s "
-          f"(the X4: 5000), command {'accepted' if accepted else 'NOT accepted'}")
+    print(
+        f"{n} hostile sessions ({args.sessions} of each of {len(KINDS)} kinds) in {elapsed:.1f} s; "
+        f"server deaths: {deaths}; server errors: {s['server_errors']}, client errors: {s['client_errors']}, "
+        f"stalled clients dropped: {s['stalled_clients']}"
+    )
+    print(
+        f"legitimate client afterwards: {rate:.0f} LiDAR samples/s over {args.seconds:g} s "
+        f"(the X4: 5000), command {'accepted' if accepted else 'NOT accepted'}"
+    )
     return 0 if deaths == 0 and accepted else 1
 
 

@@ -18,6 +18,7 @@ trajectory (RMSE of the SE(2)-aligned positions against the ground truth, m) is 
 
 The table is printed and written to DIR/tuning_table.{md,csv} with the tuned YAML.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -69,8 +70,13 @@ def main() -> None:
         print(f"tuned configuration from {args.tuned}")
     else:
         t0 = time.perf_counter()
-        result = tune(tuning_runs, MapperConfig.preset("default"), budget=args.budget, max_evals=args.max_evals,
-                      consistency_weight=args.consistency)
+        result = tune(
+            tuning_runs,
+            MapperConfig.preset("default"),
+            budget=args.budget,
+            max_evals=args.max_evals,
+            consistency_weight=args.consistency,
+        )
         tuned = result.config
         print(result.summary())
         print(f"tuning took {time.perf_counter() - t0:.0f} s")
@@ -94,14 +100,22 @@ def main() -> None:
         print(f"{label}: held-out mean ATE {ev.ate:.4f} m ({time.perf_counter() - t0:.0f} s)", flush=True)
 
     e = tuned.ekf
-    header = ["configuration", f"seed {args.tune_seed} (tuning)" + (f", first {args.duration:g} s" if args.duration else ""),
-              *[f"seed {s}" for s in eval_seeds], "held-out mean", "NEES/3", "NIS/dof"]
+    header = [
+        "configuration",
+        f"seed {args.tune_seed} (tuning)" + (f", first {args.duration:g} s" if args.duration else ""),
+        *[f"seed {s}" for s in eval_seeds],
+        "held-out mean",
+        "NEES/3",
+        "NIS/dof",
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     for r in rows:
         lines.append("| " + " | ".join([r[0], *[f"{v:.4f}" for v in r[1:-2]], f"{r[-2]:.1f}", f"{r[-1]:.2f}"]) + " |")
     mean = {r[0]: r[-3] for r in rows}
-    best_thesis = min(mean["thesis gains A (balanced), thesis observation"],
-                      mean["thesis gains B (published values), thesis observation"])
+    best_thesis = min(
+        mean["thesis gains A (balanced), thesis observation"],
+        mean["thesis gains B (published values), thesis observation"],
+    )
     notes = [
         "",
         "ATE of the corrected trajectory, m (RMSE of the SE(2)-aligned positions against the ground truth), "

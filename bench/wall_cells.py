@@ -7,6 +7,7 @@ loop-closed one with the default preset) and prints, per seed, the fraction of t
 true wall cells marked occupied (within one cell and exactly) and the fraction of visible
 free cells marked occupied.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,8 +35,11 @@ def main() -> None:
         rng = sc.params.lidar.range_limit or sc.params.lidar.max_range
         q1 = wall_quality(run.mapper.grid, sc.world, poses, max_range=rng, tolerance=1)
         q0 = wall_quality(run.mapper.grid, sc.world, poses, max_range=rng, tolerance=0)
-        print(f"| {seed} | {q1.wall_cells} | {100 * q1.wall_fraction:.1f} % | {100 * q0.wall_fraction:.1f} % | "
-              f"{q1.free_cells} | {100 * q1.free_false_positive_fraction:.2f} % |", flush=True)
+        print(
+            f"| {seed} | {q1.wall_cells} | {100 * q1.wall_fraction:.1f} % | {100 * q0.wall_fraction:.1f} % | "
+            f"{q1.free_cells} | {100 * q1.free_false_positive_fraction:.2f} % |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
 """Helpers of the robot-link tests: a scripted fake robot on a loopback socket, bounded waits."""
+
 import socket
 import threading
 import time

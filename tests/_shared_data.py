@@ -1,4 +1,5 @@
 """Where the public datasets are: $LIDARMAP_DATA, else ``shared/data`` beside the repository."""
+
 from __future__ import annotations
 
 import os

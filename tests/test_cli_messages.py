@@ -1,5 +1,6 @@
 """Every CLI error is one line naming the argument and what was expected: no usage dump,
 no traceback, no parser dump, no API wording."""
+
 from __future__ import annotations
 
 import socket
@@ -29,11 +30,14 @@ def test_tune_seeds_must_be_whole_numbers(capsys, tmp_path):
     assert "'a,b'" in line and "invalid literal" not in line
 
 
-@pytest.mark.parametrize("option, value, expected", [
-    ("--budget", "-1", "argument --budget: expected a positive number of seconds"),
-    ("--max-evals", "1", "argument --max-evals: expected a whole number >= 2"),
-    ("--preset", "fast", "argument --preset: invalid choice: 'fast'"),
-])
+@pytest.mark.parametrize(
+    "option, value, expected",
+    [
+        ("--budget", "-1", "argument --budget: expected a positive number of seconds"),
+        ("--max-evals", "1", "argument --max-evals: expected a whole number >= 2"),
+        ("--preset", "fast", "argument --preset: invalid choice: 'fast'"),
+    ],
+)
 def test_tune_options(capsys, tmp_path, option, value, expected):
     line = one_error_line(capsys, ["tune", "thesis-a", option, value, "--out", str(tmp_path / "t.yaml")])
     assert expected in line
@@ -65,8 +69,9 @@ def test_a_port_in_use_names_the_port(capsys):
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        line = one_error_line(capsys, ["sim-robot", "--scenario", "thesis-a", "--port", str(port), "--duration", "1"],
-                              status=1)
+        line = one_error_line(
+            capsys, ["sim-robot", "--scenario", "thesis-a", "--port", str(port), "--duration", "1"], status=1
+        )
     assert line.startswith(f"lidarmap sim-robot: error: cannot listen on 127.0.0.1:{port}: ")
     assert "Errno" not in line
 
@@ -79,8 +84,21 @@ def test_unknown_command_and_missing_argument_are_one_line(capsys):
 def test_tune_keeps_its_budget_and_prints_every_change(capsys, tmp_path):
     out = tmp_path / "tuned.yaml"
     t0 = time.perf_counter()
-    rc = cli.main(["tune", "thesis-a", "--duration", "3", "--budget", "6", "--max-evals", "200", "--no-progress",
-                   "--out", str(out)])
+    rc = cli.main(
+        [
+            "tune",
+            "thesis-a",
+            "--duration",
+            "3",
+            "--budget",
+            "6",
+            "--max-evals",
+            "200",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     took = time.perf_counter() - t0
     text = capsys.readouterr().out
     assert rc == 0

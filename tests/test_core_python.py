@@ -1,4 +1,5 @@
 """The core from Python: ICP against Open3D, the EKF against the thesis's Algorithm 2, SE(2), bad input."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,8 +28,14 @@ def test_point_to_point_equals_open3d(pairs):
         return c
 
     for k in range(len(scans) - 1):
-        r = reg.registration_icp(cloud(scans[k + 1]), cloud(scans[k]), 0.04, np.eye(4),
-                                 reg.TransformationEstimationPointToPoint(), reg.ICPConvergenceCriteria(max_iteration=500))
+        r = reg.registration_icp(
+            cloud(scans[k + 1]),
+            cloud(scans[k]),
+            0.04,
+            np.eye(4),
+            reg.TransformationEstimationPointToPoint(),
+            reg.ICPConvergenceCriteria(max_iteration=500),
+        )
         ours = lidarmap.icp(scans[k + 1], scans[k])
         T = np.asarray(r.transformation)
         np.testing.assert_allclose(ours.matrix[:2, 2], T[:2, 3], atol=1e-6)
@@ -167,8 +174,9 @@ def test_ekf_heading_wrap_jacobian_and_bad_input():
     assert f.innovation[0] == pytest.approx(np.radians(2.0), abs=1e-12)
     x, h = np.array([0.3, -0.2, 0.7]), 1e-6
     F = motion_jacobian(x, 0.4, 0.2, 0.1)
-    Fn = np.column_stack([(motion_model(x + e, 0.4, 0.2, 0.1) - motion_model(x - e, 0.4, 0.2, 0.1)) / (2 * h)
-                          for e in np.eye(3) * h])
+    Fn = np.column_stack(
+        [(motion_model(x + e, 0.4, 0.2, 0.1) - motion_model(x - e, 0.4, 0.2, 0.1)) / (2 * h) for e in np.eye(3) * h]
+    )
     np.testing.assert_allclose(F, Fn, atol=1e-8)
     with pytest.raises(ValueError, match="dt"):
         f.predict(0.1, 0.0, -1.0)
@@ -182,14 +190,22 @@ def test_ekf_heading_wrap_jacobian_and_bad_input():
 
 def test_se2_helpers():
     a, b = np.array([1.0, -2.0, 0.7]), np.array([-0.3, 0.5, -2.9])
-    np.testing.assert_allclose(lidarmap.pose_to_matrix(lidarmap.compose(a, b)),
-                               lidarmap.pose_to_matrix(a) @ lidarmap.pose_to_matrix(b), atol=1e-12)
+    np.testing.assert_allclose(
+        lidarmap.pose_to_matrix(lidarmap.compose(a, b)),
+        lidarmap.pose_to_matrix(a) @ lidarmap.pose_to_matrix(b),
+        atol=1e-12,
+    )
     np.testing.assert_allclose(lidarmap.compose(a, lidarmap.inverse(a)), 0.0, atol=1e-12)
     np.testing.assert_allclose(lidarmap.matrix_to_pose(lidarmap.pose_to_matrix(a)), a)
     w = lidarmap.wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi / 2, 7.0]))
     np.testing.assert_allclose(w, [np.pi, np.pi, -np.pi / 2, 7.0 - 2 * np.pi])
-    pts, kept = lidarmap.polar_to_cartesian([1.0, 0.0, np.nan, 0.05, 2.0, np.inf], [0, 0.1, 0.2, 0.3, np.pi / 2, 0.5],
-                                            min_range=0.12, max_range=10.0, return_index=True)
+    pts, kept = lidarmap.polar_to_cartesian(
+        [1.0, 0.0, np.nan, 0.05, 2.0, np.inf],
+        [0, 0.1, 0.2, 0.3, np.pi / 2, 0.5],
+        min_range=0.12,
+        max_range=10.0,
+        return_index=True,
+    )
     np.testing.assert_array_equal(kept, [0, 4])
     np.testing.assert_allclose(pts, [[1.0, 0.0], [0.0, 2.0]], atol=1e-15)
 

@@ -1,5 +1,6 @@
 """Correlative scan matching: the field against brute force, branch and bound against the
 exhaustive search, and the poses it must find."""
+
 from __future__ import annotations
 
 import math
@@ -127,8 +128,9 @@ def test_branch_and_bound_equals_exhaustive(room):
         truth = np.array([rng.uniform(-3, 3), rng.uniform(-2.5, 2.5), rng.uniform(-math.pi, math.pi)])
         scan = scan_of(segs, truth, 30 + 25 * (seed % 4), 0.01, rng)
         centre = truth + rng.uniform(-0.4, 0.4, 3)
-        kw = dict(angular_step=0.02, min_score=0.3 if seed % 5 == 4 else 0.0,
-                  depth=None if seed % 3 == 0 else 1 + seed % 4)
+        kw = dict(
+            angular_step=0.02, min_score=0.3 if seed % 5 == 4 else 0.0, depth=None if seed % 3 == 0 else 1 + seed % 4
+        )
         lw, aw = RES * (seed % 6), 0.02 + 0.03 * (seed % 3)
         bb = m.match(scan, centre, lw, aw, **kw)
         ex = m.match(scan, centre, lw, aw, exhaustive=True, **kw)
@@ -224,8 +226,10 @@ def test_threads_share_one_matcher(room):
     rng = np.random.default_rng(19)
     truths = [np.array(t) for t in ([0.5, 0.5, 0.3], [-2, -1, -1], [2, -2, 2], [-3, 2, 0])]
     scans = [scan_of(segs, t, 120, 0.01, rng) for t in truths]
-    ref = [CorrelativeMatcher(sample(segs, 0.02), resolution=RES, sigma=0.05, margin=0.2).match(s, t, 0.4, 0.3)
-           for s, t in zip(scans, truths)]
+    ref = [
+        CorrelativeMatcher(sample(segs, 0.02), resolution=RES, sigma=0.05, margin=0.2).match(s, t, 0.4, 0.3)
+        for s, t in zip(scans, truths)
+    ]
     with ThreadPoolExecutor(4) as pool:
         out = list(pool.map(lambda k: m.match(scans[k % 4], truths[k % 4], 0.4, 0.3), range(12)))
     for k, r in enumerate(out):

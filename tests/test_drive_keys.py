@@ -1,4 +1,5 @@
 """Keys that drive while mapping: names to commands, terminal escape sequences, what is shown."""
+
 import os
 import pty
 import time
@@ -18,8 +19,18 @@ class FakeLink:
 
 
 def test_arrows_wasd_space_and_escape_are_the_thesis_commands():
-    assert [KEY_CODES[k] for k in ("up", "w", "down", "s", "left", "a", "right", "d", " ", "escape")] == \
-        [1, 1, 2, 2, 3, 3, 4, 4, 0, 0]
+    assert [KEY_CODES[k] for k in ("up", "w", "down", "s", "left", "a", "right", "d", " ", "escape")] == [
+        1,
+        1,
+        2,
+        2,
+        3,
+        3,
+        4,
+        4,
+        0,
+        0,
+    ]
     assert parse_keys("\x1b[A\x1b[Dw \x1bq") == ["up", "left", "w", " ", "esc", "q"]
 
 

@@ -1,4 +1,5 @@
 """lidarmap.evaluation against hand-computed cases, known perturbations and the MIT relations."""
+
 from __future__ import annotations
 
 import math
@@ -8,8 +9,19 @@ import numpy as np
 import pytest
 
 from lidarmap.evaluation import (
-    align_se2, as_trajectory, associate, ate, evaluate, lookup_poses, obstacle_table, read_relations, read_tum,
-    relation_error, rpe, transform_trajectory, write_tum,
+    align_se2,
+    as_trajectory,
+    associate,
+    ate,
+    evaluate,
+    lookup_poses,
+    obstacle_table,
+    read_relations,
+    read_tum,
+    relation_error,
+    rpe,
+    transform_trajectory,
+    write_tum,
 )
 from lidarmap.io import LogFormatError, read_log
 from lidarmap.se2 import inverse
@@ -34,6 +46,7 @@ def relations_of(traj, pairs):
 
 # ------------------------------------------------------------------ TUM files
 
+
 def test_tum_round_trip_and_layout(tmp_path):
     traj = wavy_trajectory()
     traj[5, 3] = np.pi  # a heading at the wrap
@@ -56,19 +69,22 @@ def test_read_tum_yaw_of_a_general_quaternion(tmp_path):
     q = rng.standard_normal((20, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     qx, qy, qz, qw = q.T
-    r00 = 1 - 2 * (qy ** 2 + qz ** 2)
+    r00 = 1 - 2 * (qy**2 + qz**2)
     r10 = 2 * (qx * qy + qw * qz)
     path = tmp_path / "q.tum"
     path.write_text("".join(f"{k} 0 0 0 {a} {b} {c} {d}\n" for k, (a, b, c, d) in enumerate(q)))
     np.testing.assert_allclose(read_tum(path)[:, 3], np.arctan2(r10, r00), atol=1e-12)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("1 2 3 0 0 0 0\n", r"t\.tum:1: a TUM line needs 8 values"),
-    ("# c\n1 2 3 0 0 0 0 1\n1 2 x 0 0 0 0 1\n", r"t\.tum:3: TUM pose: token 3 \('x'\) is not a number"),
-    ("1 2 3 0 0 0 0 0\n", r"t\.tum:1: the quaternion is zero"),
-    ("# only a comment\n", r"t\.tum: no poses: empty TUM file"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("1 2 3 0 0 0 0\n", r"t\.tum:1: a TUM line needs 8 values"),
+        ("# c\n1 2 3 0 0 0 0 1\n1 2 x 0 0 0 0 1\n", r"t\.tum:3: TUM pose: token 3 \('x'\) is not a number"),
+        ("1 2 3 0 0 0 0 0\n", r"t\.tum:1: the quaternion is zero"),
+        ("# only a comment\n", r"t\.tum: no poses: empty TUM file"),
+    ],
+)
 def test_read_tum_errors(tmp_path, text, message):
     path = tmp_path / "t.tum"
     path.write_text(text)
@@ -88,6 +104,7 @@ def test_as_trajectory_checks():
 
 
 # ------------------------------------------------------------------ association
+
 
 def test_lookup_nearest_and_interpolated():
     traj = np.array([[0.0, 0.0, 0.0, 3.0], [1.0, 2.0, 4.0, -3.0], [2.0, 4.0, 0.0, -3.0]])
@@ -117,6 +134,7 @@ def test_associate_uses_each_estimate_pose_once():
 
 # ------------------------------------------------------------------ ATE
 
+
 def test_align_se2_recovers_a_rigid_motion():
     rng = np.random.default_rng(2)
     src = rng.uniform(-5, 5, (50, 2))
@@ -129,8 +147,10 @@ def test_align_se2_recovers_a_rigid_motion():
     x, y, phi = align_se2(src, mirrored)
     sc, dc = src - src.mean(0), mirrored - mirrored.mean(0)
     grid = np.linspace(-np.pi, np.pi, 200001)
-    cost = [np.sum((dc - sc @ np.array([[math.cos(g), -math.sin(g)], [math.sin(g), math.cos(g)]]).T) ** 2)
-            for g in grid[::100]]
+    cost = [
+        np.sum((dc - sc @ np.array([[math.cos(g), -math.sin(g)], [math.sin(g), math.cos(g)]]).T) ** 2)
+        for g in grid[::100]
+    ]
     coarse = grid[::100][int(np.argmin(cost))]
     assert abs(math.remainder(phi - coarse, 2 * np.pi)) < 2 * np.pi / 2000
     c, s = math.cos(phi), math.sin(phi)
@@ -149,7 +169,7 @@ def test_ate_of_a_rigidly_moved_copy():
     raw = ate(moved, ref, align=False)
     expected = np.hypot(moved[:, 1] - ref[:, 1], moved[:, 2] - ref[:, 2])
     np.testing.assert_allclose(raw.errors, expected)
-    assert raw.translation.rmse == pytest.approx(np.sqrt(np.mean(expected ** 2)))
+    assert raw.translation.rmse == pytest.approx(np.sqrt(np.mean(expected**2)))
     # a pure shift by (0.3, -0.4): every error is 0.5 m
     shifted = ate(transform_trajectory([0.3, -0.4, 0.0], ref), ref, align=False)
     np.testing.assert_allclose(shifted.errors, 0.5)
@@ -170,6 +190,7 @@ def test_ate_known_noise_and_no_match():
 
 
 # ------------------------------------------------------------------ RPE
+
 
 def test_rpe_hand_computed():
     ref = np.array([[0, 0, 0, 0], [1, 1, 0, 0], [2, 2, 0, 0]], dtype=float)
@@ -194,6 +215,7 @@ def test_rpe_hand_computed():
 
 
 # ------------------------------------------------------------------ relation error
+
 
 def test_relation_error_zero_for_exact_relations_and_known_for_perturbed():
     traj = wavy_trajectory()
@@ -233,12 +255,15 @@ def test_relation_matching_by_time():
     assert interp.matched == 2 and interp.translation_mean_m < 2e-3
 
 
-@pytest.mark.parametrize("text, message", [
-    ("1 2 0.1 0.2 0 0 0\n", r"r\.relations:1: a relation needs 8 values"),
-    ("1 2 0.1 0.2 0.5 0 0 0.1\n", r"r\.relations:1: not a planar relation"),
-    ("1 2 0.1 0.2 0 0 0 0.1\n1 2 a 0.2 0 0 0 0.1\n", r"r\.relations:2: relation: token 3"),
-    ("\n", r"r\.relations: no relations"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("1 2 0.1 0.2 0 0 0\n", r"r\.relations:1: a relation needs 8 values"),
+        ("1 2 0.1 0.2 0.5 0 0 0.1\n", r"r\.relations:1: not a planar relation"),
+        ("1 2 0.1 0.2 0 0 0 0.1\n1 2 a 0.2 0 0 0 0.1\n", r"r\.relations:2: relation: token 3"),
+        ("\n", r"r\.relations: no relations"),
+    ],
+)
 def test_read_relations_errors(tmp_path, text, message):
     path = tmp_path / "r.relations"
     path.write_text(text)
@@ -264,7 +289,11 @@ def test_mit_raw_odometry_relation_baseline():
 
 THESIS = {  # docs/theory.md section 4, Tables 2-3: measured by hand and from the map, mm
     "A": ({"A": 380, "B": 627, "C": 802}, {"A": 336, "B": 614, "C": 785}, 24.67),
-    "B": ({"A": 972, "B": 380, "C": 470, "D": 520, "E": 982}, {"A": 951, "B": 358, "C": 457, "D": 512, "E": 966}, 16.00),
+    "B": (
+        {"A": 972, "B": 380, "C": 470, "D": 520, "E": 982},
+        {"A": 951, "B": 358, "C": 457, "D": 512, "E": 966},
+        16.00,
+    ),
 }
 
 
@@ -300,6 +329,7 @@ def test_obstacle_table_missing_and_bad_input(tmp_path):
 
 
 # ------------------------------------------------------------------ evaluate()
+
 
 def test_evaluate_with_relations_and_groundtruth(tmp_path):
     traj = wavy_trajectory()

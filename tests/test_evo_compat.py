@@ -5,6 +5,7 @@ evo's SE(3) alignment turns over -- and their ground truths are written as TUM f
 them with its own reader and computes APE and RPE; ``lidarmap eval``'s numbers must equal
 evo's to 1e-6 (m and deg).
 """
+
 from __future__ import annotations
 
 import copy
@@ -42,8 +43,13 @@ def tum_files(tmp_path_factory):
     d = tmp_path_factory.mktemp("evo")
     run = run_scenario("thesis-a", seed=3)
     m = run.mapper
-    files = {"groundtruth": d / "gt.tum", "predicted": d / "predicted.tum", "corrected": d / "corrected.tum",
-             "mirrored": d / "mirrored.tum", "arc": d / "arc.tum"}
+    files = {
+        "groundtruth": d / "gt.tum",
+        "predicted": d / "predicted.tum",
+        "corrected": d / "corrected.tum",
+        "mirrored": d / "mirrored.tum",
+        "arc": d / "arc.tum",
+    }
     write_tum(files["groundtruth"], run.groundtruth)
     write_tum(files["predicted"], m.predicted)
     write_tum(files["corrected"], m.corrected)
@@ -85,16 +91,26 @@ def test_ate_equals_evo_ape(tum_files, name, align):
 
 
 @pytest.mark.parametrize("name", ["predicted", "corrected", "mirrored"])
-@pytest.mark.parametrize("delta,unit,all_pairs", [(1, "f", False), (4, "f", False), (4, "f", True),
-                                                  (0.1, "m", False), (0.1, "m", True)])
+@pytest.mark.parametrize(
+    "delta,unit,all_pairs", [(1, "f", False), (4, "f", False), (4, "f", True), (0.1, "m", False), (0.1, "m", True)]
+)
 def test_rpe_equals_evo_rpe(tum_files, name, delta, unit, all_pairs):
     ref, est = _evo_pair(tum_files, name)
-    ours = evaluate(tum_files[name], groundtruth=tum_files[_truth(name)], rpe_delta=delta, rpe_unit=unit,
-                    all_pairs=all_pairs)["rpe"]
-    for relation, key, u in ((metrics.PoseRelation.translation_part, "translation", "m"),
-                             (metrics.PoseRelation.rotation_angle_deg, "rotation", "deg")):
-        res = rpe(copy.deepcopy(ref), copy.deepcopy(est), relation, delta=delta,
-                  delta_unit=Unit.frames if unit == "f" else Unit.meters, all_pairs=all_pairs)
+    ours = evaluate(
+        tum_files[name], groundtruth=tum_files[_truth(name)], rpe_delta=delta, rpe_unit=unit, all_pairs=all_pairs
+    )["rpe"]
+    for relation, key, u in (
+        (metrics.PoseRelation.translation_part, "translation", "m"),
+        (metrics.PoseRelation.rotation_angle_deg, "rotation", "deg"),
+    ):
+        res = rpe(
+            copy.deepcopy(ref),
+            copy.deepcopy(est),
+            relation,
+            delta=delta,
+            delta_unit=Unit.frames if unit == "f" else Unit.meters,
+            all_pairs=all_pairs,
+        )
         assert ours["pairs"] == len(res.np_arrays["error_array"])
         for k in STATS:
             assert ours[f"{key}_{k}_{u}"] == pytest.approx(res.stats[k], abs=TOL), (key, k)
@@ -143,8 +159,21 @@ def test_eval_command_equals_the_evo_ape_command(tum_files, tmp_path, capsys, mo
     exe = shutil.which("evo_ape") or str(__import__("pathlib").Path(sys.executable).parent / "evo_ape")
     monkeypatch.setenv("HOME", str(tmp_path))  # evo keeps its settings in ~/.evo
     zip_path = tmp_path / "ape.zip"
-    subprocess.run([exe, "tum", str(tum_files["groundtruth"]), str(tum_files["corrected"]), "--align",
-                    "--save_results", str(zip_path), "--no_warnings"], check=True, capture_output=True, timeout=120)
+    subprocess.run(
+        [
+            exe,
+            "tum",
+            str(tum_files["groundtruth"]),
+            str(tum_files["corrected"]),
+            "--align",
+            "--save_results",
+            str(zip_path),
+            "--no_warnings",
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     with zipfile.ZipFile(zip_path) as z:
         theirs = json.loads(z.read("stats.json"))
     assert main(["eval", str(tum_files["corrected"]), "--groundtruth", str(tum_files["groundtruth"])]) == 0
@@ -156,6 +185,7 @@ def test_eval_command_equals_the_evo_ape_command(tum_files, tmp_path, capsys, mo
 def test_eval_rejects_a_bad_delta_unit(tum_files, capsys):
     with pytest.raises(SystemExit):
         main(["eval", str(tum_files["corrected"]), "--groundtruth", str(tum_files["groundtruth"]), "--delta-unit", "s"])
-    assert main(["eval", str(tum_files["corrected"]), "--groundtruth", str(tum_files["groundtruth"]),
-                 "--delta", "0"]) == 2
+    assert (
+        main(["eval", str(tum_files["corrected"]), "--groundtruth", str(tum_files["groundtruth"]), "--delta", "0"]) == 2
+    )
     assert "lidarmap eval: error: delta in frames" in capsys.readouterr().err

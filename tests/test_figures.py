@@ -1,4 +1,5 @@
 """lidarmap figures: the six thesis figures and Tables 2-3 from one command, headless."""
+
 from __future__ import annotations
 
 import csv
@@ -9,12 +10,22 @@ import pytest
 from lidarmap.config import MapperConfig
 from lidarmap.cli import build_parser
 from lidarmap.figures import (
-    CONFIGURATIONS, SCENARIOS, configurations, standing_still_until, thesis_gains,
+    CONFIGURATIONS,
+    SCENARIOS,
+    configurations,
+    standing_still_until,
+    thesis_gains,
 )
 from lidarmap.recording import Commands, Recording
 
-SIX = ["fig21_scenario_a_standing_still.png", "fig22_scenario_a_predicted.png", "fig23_scenario_a_corrected.png",
-       "fig25_scenario_b_standing_still.png", "fig26_scenario_b_predicted.png", "fig27_scenario_b_corrected.png"]
+SIX = [
+    "fig21_scenario_a_standing_still.png",
+    "fig22_scenario_a_predicted.png",
+    "fig23_scenario_a_corrected.png",
+    "fig25_scenario_b_standing_still.png",
+    "fig26_scenario_b_predicted.png",
+    "fig27_scenario_b_corrected.png",
+]
 
 
 @pytest.fixture(scope="module")
@@ -23,8 +34,9 @@ def figures_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
     tuned = out / "tuned.yaml"
     MapperConfig.preset("default").to_yaml(tuned)
-    args = build_parser().parse_args(["figures", "--out", str(out), "--duration", "3.5", "--tuned", str(tuned),
-                              "--dpi", "40", "--no-progress"])
+    args = build_parser().parse_args(
+        ["figures", "--out", str(out), "--duration", "3.5", "--tuned", str(tuned), "--dpi", "40", "--no-progress"]
+    )
     assert args.func(args) == 0
     return out
 
@@ -103,7 +115,8 @@ def test_configurations_table_has_an_ate_per_configuration(figures_dir):
         truth = np.column_stack([rec.truth.t, rec.truth.x, rec.truth.y, rec.truth.theta])
         expected = ate(m.corrected, truth, max_dt=0.006).translation.rmse
         assert float(by[scenario, CONFIGURATIONS["published"]]["ate_corrected_m"]) == pytest.approx(
-            expected, rel=0.05, abs=1e-4)
+            expected, rel=0.05, abs=1e-4
+        )
 
 
 def test_configurations_are_the_thesis_gains_in_si():

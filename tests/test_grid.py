@@ -1,5 +1,6 @@
 """The occupancy grid against the thesis's pure-Python loop (PyPI bresenham), its zero-copy
 view, eq. 16, the ROS map_server files and every kind of bad input."""
+
 from __future__ import annotations
 
 import math
@@ -63,7 +64,9 @@ def test_the_benchmarks_plain_loop_gives_the_thesis_cells():
     poses, scans = [], []
     for k in range(6):
         poses.append((rng.uniform(-2.3, 2.3), rng.uniform(-2.3, 2.3), rng.uniform(-np.pi, np.pi)))
-        scans.append(np.ascontiguousarray(room_scan(poses[-1], 200, rng=rng) if k % 2 else random_scan(rng, 200, 0.05, 3.0)))
+        scans.append(
+            np.ascontiguousarray(room_scan(poses[-1], 200, rng=rng) if k % 2 else random_scan(rng, 200, 0.05, 3.0))
+        )
     ref = np.zeros((100, 100))
     for pose, pts in zip(poses, scans):
         thesis_insert(ref, 4.0, 0.04, pose, pts)
@@ -187,7 +190,7 @@ def test_growable_grid_keeps_earlier_cells_and_refuses_beyond_max_size():
     assert g.shape[0] > 25 and g.shape[1] > 25
     di, dj = (origin[1] - g.origin[1]) / 0.04, (origin[0] - g.origin[0]) / 0.04
     assert di == pytest.approx(round(di), abs=1e-9) and dj == pytest.approx(round(dj), abs=1e-9)
-    np.testing.assert_array_equal(g.log_odds[round(di):round(di) + 25, round(dj):round(dj) + 25], before)
+    np.testing.assert_array_equal(g.log_odds[round(di) : round(di) + 25, round(dj) : round(dj) + 25], before)
     np.testing.assert_array_equal(view, before)  # an old view stays valid, showing the map before growth
     assert g.cell(2.5, 2.5) is not None
     snapshot = g.log_odds.copy()
@@ -200,26 +203,38 @@ def test_save_writes_map_server_pixels_with_the_top_row_first(tmp_path):
     g = OccupancyGrid(0.4, 0.1)  # 4 x 4
     occ_edge = math.log(0.65 / 0.35)
     free_edge = math.log(0.196 / 0.804)
-    g.log_odds[:] = np.array([
-        [5.0, 0.0, occ_edge + 1e-9, occ_edge - 1e-6],  # row 0: bottom of the map (y in [-0.2, -0.1))
-        [-5.0, 0.0, free_edge - 1e-9, free_edge + 1e-6],
-        [0.0, 0.0, 0.0, 0.0],
-        [-5.0, 0.0, 0.0, 10.0],  # row 3: top of the map
-    ])
+    g.log_odds[:] = np.array(
+        [
+            [5.0, 0.0, occ_edge + 1e-9, occ_edge - 1e-6],  # row 0: bottom of the map (y in [-0.2, -0.1))
+            [-5.0, 0.0, free_edge - 1e-9, free_edge + 1e-6],
+            [0.0, 0.0, 0.0, 0.0],
+            [-5.0, 0.0, 0.0, 10.0],  # row 3: top of the map
+        ]
+    )
     yml = g.save(tmp_path / "map")
     raw = (tmp_path / "map.pgm").read_bytes()
     header = raw.split(maxsplit=4)
     assert header[:4] == [b"P5", b"4", b"4", b"255"]
     pixels = np.frombuffer(raw[-16:], dtype=np.uint8).reshape(4, 4)
-    np.testing.assert_array_equal(pixels, [
-        [254, 205, 205, 0],  # PGM row 0 = map row 3
-        [205, 205, 205, 205],
-        [254, 205, 254, 205],
-        [0, 205, 0, 205],  # PGM row 3 = map row 0
-    ])
+    np.testing.assert_array_equal(
+        pixels,
+        [
+            [254, 205, 205, 0],  # PGM row 0 = map row 3
+            [205, 205, 205, 205],
+            [254, 205, 254, 205],
+            [0, 205, 0, 205],  # PGM row 3 = map row 0
+        ],
+    )
     meta = yaml.safe_load(yml.read_text())
-    assert meta == {"image": "map.pgm", "mode": "trinary", "resolution": 0.1, "origin": [-0.2, -0.2, 0.0],
-                    "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}
+    assert meta == {
+        "image": "map.pgm",
+        "mode": "trinary",
+        "resolution": 0.1,
+        "origin": [-0.2, -0.2, 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+    }
 
 
 def test_save_load_round_trip(tmp_path):
@@ -474,9 +489,11 @@ def test_tiled_and_dense_grids_give_identical_cells():
     i0 = round((tiled.origin[1] + 8.0) / 0.04)
     j0 = round((tiled.origin[0] + 8.0) / 0.04)
     rows, cols = tiled.shape
-    assert np.array_equal(tiled.log_odds, dense.log_odds[i0:i0 + rows, j0:j0 + cols])
+    assert np.array_equal(tiled.log_odds, dense.log_odds[i0 : i0 + rows, j0 : j0 + cols])
     assert np.array_equal(tiled.log_odds_window(-i0, 400 - i0, -j0, 400 - j0), dense.log_odds)
-    assert np.array_equal(tiled.probability_window(5, 60, 7, 99), dense.probability()[i0 + 5:i0 + 60, j0 + 7:j0 + 99])
+    assert np.array_equal(
+        tiled.probability_window(5, 60, 7, 99), dense.probability()[i0 + 5 : i0 + 60, j0 + 7 : j0 + 99]
+    )
     assert tiled.tile_count <= math.ceil(rows / TILE + 1) * math.ceil(cols / TILE + 1)
     assert (dense.log_odds > 0).sum() > 500
 
@@ -496,7 +513,9 @@ def test_a_kilometre_square_at_5cm_holds_only_the_tiles_touched():
     assert rows * 0.05 >= 1000.0 and cols * 0.05 >= 1000.0
     assert g.tile_count == len(tiles)
     assert OccupancyGrid.TILE_BYTES <= 1.02 * TILE * TILE * 8  # 8 bytes a cell, and a little padding
-    assert OccupancyGrid.TILE_BYTES * len(tiles) <= g.memory_bytes < (OccupancyGrid.TILE_BYTES + 256) * len(tiles) + 4096
+    assert (
+        OccupancyGrid.TILE_BYTES * len(tiles) <= g.memory_bytes < (OccupancyGrid.TILE_BYTES + 256) * len(tiles) + 4096
+    )
     assert g.memory_bytes < 0.01 * rows * cols * 8  # under 1 % of the dense box
     with pytest.raises(ValueError, match="window"):  # a dense copy of 4e8 cells is refused, clearly
         g.probability()
@@ -536,10 +555,12 @@ def test_set_log_odds_writes_a_growable_grid_and_allocates_only_what_it_needs():
     assert lo[103, 64] == 2.0 and lo[169, 149] == -1.0 and np.count_nonzero(lo) == 2
     g.set_log_odds(np.zeros((200, 200)))  # zeros allocate nothing new
     assert g.tile_count == 2 and not g.log_odds.any()
-    for args, exc, match in [((np.zeros((3, 3)), 199, 0), ValueError, "inside"),
-                             ((np.full((2, 2), np.nan),), ValueError, "finite"),
-                             ((np.zeros(3),), ValueError, "2-D"),
-                             ((np.zeros((2, 2)), 1.5, 0), TypeError, "i0")]:
+    for args, exc, match in [
+        ((np.zeros((3, 3)), 199, 0), ValueError, "inside"),
+        ((np.full((2, 2), np.nan),), ValueError, "finite"),
+        ((np.zeros(3),), ValueError, "2-D"),
+        ((np.zeros((2, 2)), 1.5, 0), TypeError, "i0"),
+    ]:
         with pytest.raises(exc, match=match):
             g.set_log_odds(*args)
     with pytest.raises(ValueError, match="i0 <= i1"):
@@ -598,4 +619,6 @@ def test_a_large_tiled_map_is_drawn_from_pooled_strips():
     assert image.shape == expect.shape and max(image.shape[1] / 300, image.shape[0] / 200) <= 1
     np.testing.assert_array_equal(image, expect)
     x0, y0 = g.origin
-    assert extent == pytest.approx((x0 + (j0 - m) * 0.02, x0 + (j1 + m) * 0.02, y0 + (i0 - m) * 0.02, y0 + (i1 + m) * 0.02))
+    assert extent == pytest.approx(
+        (x0 + (j0 - m) * 0.02, x0 + (j1 + m) * 0.02, y0 + (i0 - m) * 0.02, y0 + (i1 + m) * 0.02)
+    )

@@ -1,5 +1,6 @@
 """Hostile and unlucky input: threads on one object, decompression bombs, damaged logs,
 type confusion in configurations, non-finite state, and the one error family."""
+
 from __future__ import annotations
 
 import gzip
@@ -70,12 +71,14 @@ def _room_scan(pose=(0.0, 0.0, 0.0), n=720) -> np.ndarray:
 
 # ---------------------------------------------------------------- 1. threads
 
+
 def test_posegraph_optimize_while_other_threads_add_nodes_and_edges():
     g = PoseGraph()
     n = 300
     g.add_nodes(np.column_stack([np.arange(n) * 1.01, np.zeros(n), np.zeros(n)]))
-    g.add_edges(np.arange(n - 1), np.arange(1, n), np.tile([1.0, 0.0, 0.0], (n - 1, 1)),
-                np.tile([1e4, 1e4, 1e3], (n - 1, 1)))
+    g.add_edges(
+        np.arange(n - 1), np.arange(1, n), np.tile([1.0, 0.0, 0.0], (n - 1, 1)), np.tile([1e4, 1e4, 1e3], (n - 1, 1))
+    )
     stop = threading.Event()
     added = []
 
@@ -154,6 +157,7 @@ def test_icp_matcher_from_four_threads_matches_one_thread():
 
 # ---------------------------------------------------------------- 2. bombs
 
+
 def _gzip_zeros(path, header: bytes, n_zero: int) -> None:
     """header, then n_zero zero bytes, gzip-compressed in pieces (never all in memory)."""
     block = bytes(1 << 20)
@@ -161,7 +165,7 @@ def _gzip_zeros(path, header: bytes, n_zero: int) -> None:
         fh.write(header)
         left = n_zero
         while left:
-            fh.write(block[:min(left, len(block))])
+            fh.write(block[: min(left, len(block))])
             left -= min(left, len(block))
 
 
@@ -171,9 +175,12 @@ def _chunk(kind: bytes, payload: bytes) -> bytes:
 
 
 def _header(**changes) -> bytes:
-    base = {"format": "lidarmap-log", "version": 1,
-            "streams": {"lidar": {"columns": [[c.name, c.dtype, c.unit] for c in LidarSamples.COLUMNS]}},
-            "meta": {}}
+    base = {
+        "format": "lidarmap-log",
+        "version": 1,
+        "streams": {"lidar": {"columns": [[c.name, c.dtype, c.unit] for c in LidarSamples.COLUMNS]}},
+        "meta": {},
+    }
     base.update(changes)
     return _chunk(b"HEAD", json.dumps(base).encode())
 
@@ -215,13 +222,20 @@ def test_cli_replay_of_a_bomb_prints_one_line_and_exits_2(tmp_path, capsys):
 
 # ---------------------------------------------------------------- 3. silent loss
 
+
 def _live_log(path, n_chunks=40, rows=50) -> tuple[list[int], int]:
     """A log written chunk by chunk as a live run does; returns each chunk's byte offset."""
     with LogWriter(path, {"source": "test"}, flush_interval=0) as w:
         for k in range(n_chunks):
             t = k + np.arange(rows) / rows
-            w.write_stream(LidarSamples(t=t, angle=np.linspace(0, 6, rows), range=np.full(rows, 1.5),
-                                        quality=np.full(rows, 100, dtype=np.uint8)))
+            w.write_stream(
+                LidarSamples(
+                    t=t,
+                    angle=np.linspace(0, 6, rows),
+                    range=np.full(rows, 1.5),
+                    quality=np.full(rows, 100, dtype=np.uint8),
+                )
+            )
     raw = path.read_bytes()
     offsets, pos = [], len(MAGIC)
     while pos < len(raw):
@@ -242,7 +256,9 @@ def test_a_damaged_middle_chunk_is_an_error_and_salvage_recovers_the_rest(tmp_pa
     offsets, total = _live_log(path)
     chunk5 = offsets[4]  # HEAD is chunk 1; chunk 5 is the fourth DATA chunk
     _flip(path, chunk5 + (40 if where == "payload" else 6), 0x01 if where == "payload" else 0x40)
-    with pytest.raises(LogFormatError, match=rf"live\.lmlog: .*chunk at byte {chunk5} \(chunk 5 of the file\).*salvage"):
+    with pytest.raises(
+        LogFormatError, match=rf"live\.lmlog: .*chunk at byte {chunk5} \(chunk 5 of the file\).*salvage"
+    ):
         read_log(path)
     with pytest.warns(RuntimeWarning, match=r"salvaged: skipped 1 damaged part.*rows lost: 50 lidar"):
         rec = read_log(path, salvage=True)
@@ -289,20 +305,24 @@ def test_cli_replay_salvage(tmp_path, capsys):
 
 # ---------------------------------------------------------------- 4. configs
 
-@pytest.mark.parametrize("data, key", [
-    ({"scan": {"deskew": "false"}}, r"scan\.deskew must be a boolean .*the string 'false'"),
-    ({"icp": {"recover": "no"}}, r"icp\.recover must be a boolean"),
-    ({"icp": {"recover": 1}}, r"icp\.recover must be a boolean"),
-    ({"icp": {"max_distance": True}}, r"icp\.max_distance must be a number"),
-    ({"icp": {"max_distance": "0.1"}}, r"icp\.max_distance must be a number"),
-    ({"icp": {"max_distance": float("nan")}}, r"icp\.max_distance must be a finite number"),
-    ({"icp": {"max_iterations": 2.5}}, r"icp\.max_iterations must be a whole number"),
-    ({"icp": {"max_iterations": 2**40}}, r"icp\.max_iterations must be at most"),
-    ({"grid": {"p_occ": 1.5}}, r"grid\.p_occ/p_free must be probabilities"),
-    ({"ekf": {"Q": [1e-3, "x", 1e-3]}}, r"ekf\.Q\[1\] must be a number"),
-    ({"loop": {"enabled": "yes"}}, r"loop\.enabled must be a boolean"),
-    ({"icp": {"kernel": 3}}, r"icp\.kernel must be a string"),
-])
+
+@pytest.mark.parametrize(
+    "data, key",
+    [
+        ({"scan": {"deskew": "false"}}, r"scan\.deskew must be a boolean .*the string 'false'"),
+        ({"icp": {"recover": "no"}}, r"icp\.recover must be a boolean"),
+        ({"icp": {"recover": 1}}, r"icp\.recover must be a boolean"),
+        ({"icp": {"max_distance": True}}, r"icp\.max_distance must be a number"),
+        ({"icp": {"max_distance": "0.1"}}, r"icp\.max_distance must be a number"),
+        ({"icp": {"max_distance": float("nan")}}, r"icp\.max_distance must be a finite number"),
+        ({"icp": {"max_iterations": 2.5}}, r"icp\.max_iterations must be a whole number"),
+        ({"icp": {"max_iterations": 2**40}}, r"icp\.max_iterations must be at most"),
+        ({"grid": {"p_occ": 1.5}}, r"grid\.p_occ/p_free must be probabilities"),
+        ({"ekf": {"Q": [1e-3, "x", 1e-3]}}, r"ekf\.Q\[1\] must be a number"),
+        ({"loop": {"enabled": "yes"}}, r"loop\.enabled must be a boolean"),
+        ({"icp": {"kernel": 3}}, r"icp\.kernel must be a string"),
+    ],
+)
 def test_config_types_and_ranges_name_the_key_path(data, key):
     with pytest.raises(ConfigError, match=key):
         MapperConfig.from_dict(data)
@@ -321,6 +341,7 @@ def test_yaml_booleans_only_and_the_file_is_named(tmp_path):
 
 
 # ---------------------------------------------------------------- 5. non-finite state
+
 
 def test_ekf_refuses_steps_whose_result_is_not_finite():
     f = EKF()
@@ -374,23 +395,34 @@ def test_non_finite_stamps_in_an_lmlog_are_errors_with_the_offset(tmp_path):
         body = b"\x05lidar" + struct.pack("<I", 3) + t.tobytes() + np.zeros(3).tobytes() * 2 + bytes(3)
         path = tmp_path / "stamps.lmlog"
         path.write_bytes(MAGIC + _header() + _chunk(b"DATA", body))
-        with pytest.raises(LogFormatError, match=r"stamps\.lmlog: DATA chunk at byte \d+ \(lidar\): row 2 .*time stamp"):
+        with pytest.raises(
+            LogFormatError, match=r"stamps\.lmlog: DATA chunk at byte \d+ \(lidar\): row 2 .*time stamp"
+        ):
             read_log(path)
 
 
 def test_non_finite_readings_are_counted_no_returns_not_errors(tmp_path):
     path = tmp_path / "readings.clf"
-    path.write_text(FLASER.format(t=1.0).replace("2.0", "nan") + "\n" + FLASER.format(t=2.0).replace("3.0", "1e308") + "\n")
+    path.write_text(
+        FLASER.format(t=1.0).replace("2.0", "nan") + "\n" + FLASER.format(t=2.0).replace("3.0", "1e308") + "\n"
+    )
     log = read_carmen(path)
     assert log.metadata["invalid_readings"] == 2
     assert log.ranges[0][1] == 0.0 and log.ranges[1][2] == 0.0
-    rec = Recording(lidar=LidarSamples(t=np.array([0.0, 0.1]), angle=np.array([0.0, 1.0]),
-                                       range=np.array([np.nan, 1.0]), quality=np.array([0, 9], dtype=np.uint8)))
+    rec = Recording(
+        lidar=LidarSamples(
+            t=np.array([0.0, 0.1]),
+            angle=np.array([0.0, 1.0]),
+            range=np.array([np.nan, 1.0]),
+            quality=np.array([0, 9], dtype=np.uint8),
+        )
+    )
     back = read_log(write_log(tmp_path / "r.lmlog", rec))
     assert back.meta["non_finite_values"] == {"lidar": 1}
 
 
 # ---------------------------------------------------------------- 6. error quality
+
 
 def test_integers_beyond_32_bits_name_the_argument():
     g = PoseGraph()
@@ -409,18 +441,21 @@ def test_integers_beyond_32_bits_name_the_argument():
         EKF().predict(10**400, 0.0, 1.0)
 
 
-@pytest.mark.parametrize("body, match", [
-    (_chunk(b"HEAD", b"[" * 100000 + b"]" * 100000), "not UTF-8 JSON"),
-    (_header(streams={"lidar": {"columns": [[1, 2]]}}), "a column must be"),
-    (_header(streams={"lidar": {"columns": [["t", "foo", "s"]]}}), "is not a dtype"),
-    (_header(streams={"x": {"columns": [["t", "O", "s"]]}}), "not a little-endian number"),
-    (_header(streams={"x": {"columns": [["t", "(3,)f8", "s"]]}}), "not a little-endian number"),
-    (_header(streams={"x": {"columns": [["t", ">f8", "s"]]}}), "not a little-endian number"),
-    (_header(streams={"x": {"columns": "abc"}}), "'columns' must be a non-empty list"),
-    (_header(streams={"x": []}), "'columns' must be a non-empty list"),
-    (_header(meta=[1, 2]), "meta must be a JSON object"),
-    (_header(version=True), "bad format version"),
-])
+@pytest.mark.parametrize(
+    "body, match",
+    [
+        (_chunk(b"HEAD", b"[" * 100000 + b"]" * 100000), "not UTF-8 JSON"),
+        (_header(streams={"lidar": {"columns": [[1, 2]]}}), "a column must be"),
+        (_header(streams={"lidar": {"columns": [["t", "foo", "s"]]}}), "is not a dtype"),
+        (_header(streams={"x": {"columns": [["t", "O", "s"]]}}), "not a little-endian number"),
+        (_header(streams={"x": {"columns": [["t", "(3,)f8", "s"]]}}), "not a little-endian number"),
+        (_header(streams={"x": {"columns": [["t", ">f8", "s"]]}}), "not a little-endian number"),
+        (_header(streams={"x": {"columns": "abc"}}), "'columns' must be a non-empty list"),
+        (_header(streams={"x": []}), "'columns' must be a non-empty list"),
+        (_header(meta=[1, 2]), "meta must be a JSON object"),
+        (_header(version=True), "bad format version"),
+    ],
+)
 def test_crafted_lmlog_headers_raise_log_format_error(tmp_path, body, match):
     path = tmp_path / "crafted.lmlog"
     path.write_bytes(MAGIC + body)
@@ -497,12 +532,20 @@ def test_cli_one_line_errors(tmp_path, capsys):
 
 # ---------------------------------------------------------------- 7. one error family
 
+
 def test_one_error_family():
     assert lidarmap.Error is Error
     assert lidarmap.io.LogFormatError is lidarmap.log.LogFormatError is lidarmap.LogFormatError
-    for cls, builtin in ((LogFormatError, ValueError), (LogLimitError, ValueError), (ConfigError, ValueError),
-                         (ArgumentError, ValueError), (ArgumentTypeError, TypeError), (NumericalError, ValueError),
-                         (MapFileError, ValueError), (LinkError, OSError)):
+    for cls, builtin in (
+        (LogFormatError, ValueError),
+        (LogLimitError, ValueError),
+        (ConfigError, ValueError),
+        (ArgumentError, ValueError),
+        (ArgumentTypeError, TypeError),
+        (NumericalError, ValueError),
+        (MapFileError, ValueError),
+        (LinkError, OSError),
+    ):
         assert issubclass(cls, Error) and issubclass(cls, builtin), cls
     e = LogFormatError("a.clf", 3, "bad")
     assert str(e) == "a.clf:3: bad" and (e.path, e.line, e.message) == ("a.clf", 3, "bad")

@@ -1,4 +1,5 @@
 """Readers of lidarmap.io against the real logs in shared/data and against malformed files."""
+
 from __future__ import annotations
 
 import gzip
@@ -12,8 +13,17 @@ import pytest
 
 import lidarmap
 from lidarmap.io import (
-    FORMATS, NO_RETURN, LaserLog, LogFormatError, detect_format, flaser_angles, read_breezyslam, read_carmen,
-    read_log, read_x4, wheel_odometry,
+    FORMATS,
+    NO_RETURN,
+    LaserLog,
+    LogFormatError,
+    detect_format,
+    flaser_angles,
+    read_breezyslam,
+    read_carmen,
+    read_log,
+    read_x4,
+    wheel_odometry,
 )
 from lidarmap._poses import between, chain, compose
 
@@ -49,6 +59,7 @@ def raw_lines(relative):
 
 
 # ------------------------------------------------------------------ CARMEN: real logs
+
 
 def test_mit_counts_times_and_units(mit):
     assert mit.format == "carmen" and len(mit) == 1988
@@ -97,8 +108,9 @@ def _occupied_cells(log, cell=0.05):
     return len(np.unique(np.concatenate(cells), axis=0))
 
 
-@pytest.mark.parametrize("name, relative, auto_cells, spread_cells",
-                         [("intel", INTEL, 26436, 28665), ("aces", ACES, 27592, 30234)])
+@pytest.mark.parametrize(
+    "name, relative, auto_cells, spread_cells", [("intel", INTEL, 26436, 28665), ("aces", ACES, 27592, 30234)]
+)
 def test_even_beam_convention_gives_the_sharper_map(name, relative, auto_cells, spread_cells, request):
     """The figures quoted in lidarmap.io.carmen: -90 + i*1 deg beats spreading 180 beams over 180 deg."""
     with warnings.catch_warnings():
@@ -119,10 +131,22 @@ def test_mit_beam_angles_and_relations_agree_with_icp(mit):
     for t1, t2, x, y, yaw in rel:
         s1, s2 = mit[index[round(t1, 4)]], mit[index[round(t2, 4)]]
         guess = between(s1.odometry, s2.odometry)
-        coarse = lidarmap.icp(s2.points(max_range=20), s1.points(max_range=20), init=guess,
-                              max_distance=0.3, method="point_to_line", max_iterations=60)
-        fine = lidarmap.icp(s2.points(max_range=20), s1.points(max_range=20), init=coarse.pose,
-                            max_distance=0.05, method="point_to_line", max_iterations=60)
+        coarse = lidarmap.icp(
+            s2.points(max_range=20),
+            s1.points(max_range=20),
+            init=guess,
+            max_distance=0.3,
+            method="point_to_line",
+            max_iterations=60,
+        )
+        fine = lidarmap.icp(
+            s2.points(max_range=20),
+            s1.points(max_range=20),
+            init=coarse.pose,
+            max_distance=0.05,
+            method="point_to_line",
+            max_iterations=60,
+        )
         if fine.fitness > 0.6:
             diffs.append(math.degrees(lidarmap.wrap_angle(fine.pose[2] - yaw)))
     diffs = np.abs(diffs)
@@ -188,7 +212,9 @@ def test_corrected_log_raw_odometry_rebuilt_exactly(tmp_path):
     steps = np.column_stack([rng.uniform(0.02, 0.08, 60), np.zeros(60), rng.normal(0, 0.05, 60)])
     raw = chain([1.0, 2.0, 0.3], steps)  # 61 raw odometry poses, 3 per scan -> 21 scans
     truth = raw[::3]
-    corrected = compose(truth, np.column_stack([rng.normal(0, 0.2, 21), rng.normal(0, 0.2, 21), rng.normal(0, 0.1, 21)]))
+    corrected = compose(
+        truth, np.column_stack([rng.normal(0, 0.2, 21), rng.normal(0, 0.2, 21), rng.normal(0, 0.1, 21)])
+    )
     path = tmp_path / "synthetic-corrected.log"
     path.write_text(_corrected_log_text(raw, corrected))
     log = read_carmen(path)
@@ -207,8 +233,10 @@ def test_robotlaser1_line(tmp_path):
     n, m = 5, 2
     ranges = "1.0 2.0 8.0 3.0 0.5"
     # laser 0.2 m ahead of the robot, robot at (1, 2, pi/2)
-    line = (f"ROBOTLASER1 0 -1.5 3.0 0.75 8.0 0.01 0 {n} {ranges} {m} 10 20 "
-            f"1.0 2.2 1.5707963 1.0 2.0 1.5707963 0.1 0 0.5 0.2 0 123.25 host 123.26")
+    line = (
+        f"ROBOTLASER1 0 -1.5 3.0 0.75 8.0 0.01 0 {n} {ranges} {m} 10 20 "
+        f"1.0 2.2 1.5707963 1.0 2.0 1.5707963 0.1 0 0.5 0.2 0 123.25 host 123.26"
+    )
     path = tmp_path / "r.clf"
     path.write_text("# comment\nPARAM x 1 host 0\n" + line + "\n")
     log = read_log(path)
@@ -247,22 +275,28 @@ def test_carmen_small_file_gzip_detected_by_content(tmp_path):
     np.testing.assert_array_equal(plain.odometry_stream, [[100.4, 0.1, 0.2, 0.3]])
 
 
-@pytest.mark.parametrize("line, message", [
-    ("FLASER 3 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host", r"n=3 beams needs 14 tokens .* got 13"),  # truncated
-    ("FLASER 3 1.0 2.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"n=3 beams needs 14 tokens"),  # wrong beam count
-    ("FLASER 4 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"n=4 beams needs 15 tokens"),
-    ("FLASER 3 1.0 2.x 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"token 2 \('2\.x'\) is not a number"),
-    ("FLASER 3 1.0 2.0 3.0 nan 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"'nan'\) is not finite"),  # a pose
-    ("FLASER 3 1.0 2.0 3.0 1e308 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"pose value 1 .* beyond"),
-    ("FLASER 3 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 1e308 host 0.5", r"time stamp 1e\+308 s is not a finite time"),
-    ("FLASER 3 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 nan host 0.5", r"'nan'\) is not finite"),
-    ("FLASER 3 1.0 -2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"range 2 is negative"),
-    ("FLASER three 1.0 2.0 3.0", r"beam count 'three' is not a whole number"),
-    ("FLASER", r"without a beam count"),
-    ("ODOM 0.1 0.2 0.3 0 0 0 100.4 host", r"ODOM needs 10 tokens"),
-    ("ODOM 0.1 0.2 zero 0 0 0 100.4 host 0.4", r"ODOM: token 3 \('zero'\)"),
-    ("1.0 2.0 3.0", r"not a CARMEN message"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        (
+            "FLASER 3 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host",
+            r"n=3 beams needs 14 tokens .* got 13",
+        ),  # truncated
+        ("FLASER 3 1.0 2.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"n=3 beams needs 14 tokens"),  # wrong beam count
+        ("FLASER 4 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"n=4 beams needs 15 tokens"),
+        ("FLASER 3 1.0 2.x 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"token 2 \('2\.x'\) is not a number"),
+        ("FLASER 3 1.0 2.0 3.0 nan 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"'nan'\) is not finite"),  # a pose
+        ("FLASER 3 1.0 2.0 3.0 1e308 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"pose value 1 .* beyond"),
+        ("FLASER 3 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 1e308 host 0.5", r"time stamp 1e\+308 s is not a finite time"),
+        ("FLASER 3 1.0 2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 nan host 0.5", r"'nan'\) is not finite"),
+        ("FLASER 3 1.0 -2.0 3.0 0.1 0.2 0.3 0.1 0.2 0.3 100.5 host 0.5", r"range 2 is negative"),
+        ("FLASER three 1.0 2.0 3.0", r"beam count 'three' is not a whole number"),
+        ("FLASER", r"without a beam count"),
+        ("ODOM 0.1 0.2 0.3 0 0 0 100.4 host", r"ODOM needs 10 tokens"),
+        ("ODOM 0.1 0.2 zero 0 0 0 100.4 host 0.4", r"ODOM: token 3 \('zero'\)"),
+        ("1.0 2.0 3.0", r"not a CARMEN message"),
+    ],
+)
 def test_carmen_malformed_line_names_file_and_line(tmp_path, line, message):
     path = write(tmp_path, "broken.clf", f"# header\n{FLASER_OK}\n{line}\n{FLASER_OK}\n")
     with pytest.raises(LogFormatError, match=r"broken\.clf:3: .*" + message) as info:
@@ -309,6 +343,7 @@ def test_time_going_back_warns_with_line(tmp_path):
 
 # ------------------------------------------------------------------ BreezySLAM
 
+
 def _breezy_reference_odometry(lines):
     """BreezySLAM's own arithmetic: ticks -> degrees (180/2000 per tick), dxy = r (rad_l + rad_r),
     dtheta_deg = r / h (deg_r - deg_l), then x += dxy cos(theta), y += dxy sin(theta), theta += dtheta."""
@@ -352,8 +387,9 @@ def test_breezyslam_turn_sign_agrees_with_scan_matching():
     turning = np.nonzero(np.abs(steps[:, 2]) > 0.04)[0][:60]
     agree = []
     for k in turning:
-        res = lidarmap.icp(log[k + 1].points(), log[k].points(), max_distance=0.2, method="point_to_line",
-                           max_iterations=60)
+        res = lidarmap.icp(
+            log[k + 1].points(), log[k].points(), max_distance=0.2, method="point_to_line", max_iterations=60
+        )
         if res.fitness > 0.7:
             agree.append(np.sign(res.pose[2]) == np.sign(steps[k, 2]))
     assert len(agree) >= 40 and np.mean(agree) > 0.85
@@ -375,12 +411,15 @@ def _breezy_line(value="500"):
     return " ".join(["1000", "0", "10", "12"] + ["0"] * 20 + [value] * 682 + ["0"])
 
 
-@pytest.mark.parametrize("line, message", [
-    (_breezy_line()[:-40], r"needs 707 tokens"),
-    (_breezy_line("5.5"), r"token 25 \('5\.5'\) is not a whole number"),
-    (_breezy_line("abc"), r"token 25 \('abc'\) is not a number"),
-    (_breezy_line("-3"), r"range 1 is negative"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        (_breezy_line()[:-40], r"needs 707 tokens"),
+        (_breezy_line("5.5"), r"token 25 \('5\.5'\) is not a whole number"),
+        (_breezy_line("abc"), r"token 25 \('abc'\) is not a number"),
+        (_breezy_line("-3"), r"range 1 is negative"),
+    ],
+)
 def test_breezyslam_malformed(tmp_path, line, message):
     path = write(tmp_path, "b.dat", f"{_breezy_line()}\n{line}\n")
     with pytest.raises(LogFormatError, match=r"b\.dat:2: .*" + message):
@@ -398,6 +437,7 @@ def test_breezyslam_empty_and_options(tmp_path):
 
 
 # ------------------------------------------------------------------ X4 dataset
+
 
 def test_x4_counts_times_and_ranges():
     a, b = read_log(dataset(X4_A)), read_log(dataset(X4_B))
@@ -423,21 +463,30 @@ def test_x4_heading_change_agrees_with_scan_matching():
     icp_turn = 0.0
     for k in range(8, 40):
         src, dst = log[k + 1].points(min_range=0.12, max_range=10), log[k].points(min_range=0.12, max_range=10)
-        best = max((lidarmap.icp(src, dst, init=(0, 0, math.radians(a)), max_distance=0.15, max_iterations=60,
-                                 method="point_to_line") for a in range(-30, 31, 10)),
-                   key=lambda r: (r.fitness, -r.rmse))
+        best = max(
+            (
+                lidarmap.icp(
+                    src, dst, init=(0, 0, math.radians(a)), max_distance=0.15, max_iterations=60, method="point_to_line"
+                )
+                for a in range(-30, 31, 10)
+            ),
+            key=lambda r: (r.fitness, -r.rmse),
+        )
         icp_turn += math.degrees(best.pose[2])
     assert odo_turn == pytest.approx(-175.3, abs=0.1)
     assert icp_turn == pytest.approx(odo_turn, abs=15.0)
 
 
-@pytest.mark.parametrize("line, message", [
-    ("0.0, 0.0, 0.1", r"at least one range, got 3"),
-    ("0.0, 0.0, 0.1, 1.0, x, 2.0", r"token 5 \('x'\) is not a number"),
-    ("0.0, 0.0, 0.1, 1.0, , 2.0", r"token 5 \(''\) is not a number"),
-    ("0.0, 0.0, 0.1, 1.0, -1.0", r"range 2 is negative"),
-    ("0.0, 0.0, -0.1, 1.0, 1.0", r"elapsed time is negative"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("0.0, 0.0, 0.1", r"at least one range, got 3"),
+        ("0.0, 0.0, 0.1, 1.0, x, 2.0", r"token 5 \('x'\) is not a number"),
+        ("0.0, 0.0, 0.1, 1.0, , 2.0", r"token 5 \(''\) is not a number"),
+        ("0.0, 0.0, 0.1, 1.0, -1.0", r"range 2 is negative"),
+        ("0.0, 0.0, -0.1, 1.0, 1.0", r"elapsed time is negative"),
+    ],
+)
 def test_x4_malformed(tmp_path, line, message):
     path = write(tmp_path, "x.dat", f"0.0, 0.0, 5.0, 1.0, 2.0,\n{line}\n")
     with pytest.raises(LogFormatError, match=r"x\.dat:2: .*" + message):
@@ -445,9 +494,11 @@ def test_x4_malformed(tmp_path, line, message):
 
 
 def test_x4_small_file_by_hand(tmp_path):
-    path = write(tmp_path, "x.dat", "0.0, -754.0, 89.0, 1.0, 0.0, 2.0, 3.0\n"
-                                    "0.0, 90.0, 0.1, 1.0, 0.0, 2.0, 3.0\n"
-                                    "100.0, 0.0, 0.2, 1.0, 1.0\n")
+    path = write(
+        tmp_path,
+        "x.dat",
+        "0.0, -754.0, 89.0, 1.0, 0.0, 2.0, 3.0\n0.0, 90.0, 0.1, 1.0, 0.0, 2.0, 3.0\n100.0, 0.0, 0.2, 1.0, 1.0\n",
+    )
     log = read_log(path)
     np.testing.assert_allclose(log.times, [0.0, 0.1, 0.3])
     np.testing.assert_allclose(log.odometry, [[0, 0, 0], [0, 0, -np.pi / 2], [0, -0.1, -np.pi / 2]], atol=1e-12)
@@ -457,6 +508,7 @@ def test_x4_small_file_by_hand(tmp_path):
 
 
 # ------------------------------------------------------------------ dispatcher and LaserLog
+
 
 def test_detect_formats_of_the_real_files():
     assert detect_format(dataset(MIT)) == "carmen"
@@ -487,8 +539,9 @@ def test_laser_log_access(mit):
     assert sum(1 for _ in mit) == len(mit)
     pts = scan.points(max_range=30.0)
     ok = scan.valid & (scan.ranges <= 30.0)
-    np.testing.assert_allclose(pts, np.c_[scan.ranges[ok] * np.cos(scan.angles[ok]),
-                                          scan.ranges[ok] * np.sin(scan.angles[ok])])
+    np.testing.assert_allclose(
+        pts, np.c_[scan.ranges[ok] * np.cos(scan.angles[ok]), scan.ranges[ok] * np.sin(scan.angles[ok])]
+    )
     assert mit.odometry_trajectory().shape == (1988, 4)
     with pytest.raises(ValueError, match="carries no reference poses"):
         mit.reference_trajectory()
@@ -498,16 +551,36 @@ def test_laser_log_access(mit):
 def test_laser_log_validation():
     A = np.zeros(3)
     with pytest.raises(ValueError, match="times must be a non-empty"):
-        LaserLog.from_matrix([], np.zeros((0, 3)), A, odometry=None, reference_poses=None, odometry_stream=None,
-                             sensor=None, source="", format="x")
+        LaserLog.from_matrix(
+            [],
+            np.zeros((0, 3)),
+            A,
+            odometry=None,
+            reference_poses=None,
+            odometry_stream=None,
+            sensor=None,
+            source="",
+            format="x",
+        )
     with pytest.raises(ValueError, match=r"odometry must have shape \(2, 3\)"):
-        LaserLog.from_matrix([0, 1], np.zeros((2, 3)), A, odometry=np.zeros((3, 3)), reference_poses=None,
-                             odometry_stream=None, sensor=None, source="", format="x")
+        LaserLog.from_matrix(
+            [0, 1],
+            np.zeros((2, 3)),
+            A,
+            odometry=np.zeros((3, 3)),
+            reference_poses=None,
+            odometry_stream=None,
+            sensor=None,
+            source="",
+            format="x",
+        )
     with pytest.raises(ValueError, match="one ranges and one angles array per scan"):
         LaserLog([0.0, 1.0], [np.zeros(3)], [A], None, None, None, None, "", "x")
 
 
 def test_import_lidarmap_is_lazy():
-    code = ("import sys, lidarmap; assert 'lidarmap.io' not in sys.modules and 'matplotlib' not in sys.modules; "
-            "lidarmap.io.read_log; lidarmap.evaluation.ate; assert 'matplotlib' not in sys.modules")
+    code = (
+        "import sys, lidarmap; assert 'lidarmap.io' not in sys.modules and 'matplotlib' not in sys.modules; "
+        "lidarmap.io.read_log; lidarmap.evaluation.ate; assert 'matplotlib' not in sys.modules"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,6 +1,7 @@
 """The mapper keeps keyframes' scans and merged views, not every revolution: memory grows
 with the keyframes, and the map drawn again after loop closure is the map of every
 revolution (exactly, where the views' origins are the revolutions' own)."""
+
 from __future__ import annotations
 
 import numpy as np

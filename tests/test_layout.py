@@ -1,4 +1,5 @@
 """The package's layout by layer, and the earlier flat module names that keep working."""
+
 from __future__ import annotations
 
 import importlib
@@ -98,8 +99,12 @@ def test_old_names_in_a_fresh_interpreter():
 
 @pytest.mark.parametrize("name", ["lidarmap.figures", "lidarmap.thesis.figures"])
 def test_python_m_figures_runs(name):
-    proc = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", name, "--help"],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-m", name, "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert "--out" in proc.stdout and "--tune-budget" in proc.stdout
 
 

@@ -1,6 +1,7 @@
 """The robot link over real loopback sockets: the virtual robot's server and RobotLink in both
 protocols, the text line parser, and hostile byte streams (garbage, truncated frames, bad CRCs,
 oversized lengths, floods)."""
+
 import math
 import socket
 import struct
@@ -30,20 +31,24 @@ def angle_diff(a, b):
 # ------------------------------------------------------------------ the text protocol, offline
 def test_x4_angles_are_clockwise_bearings_counter_clockwise():
     # 90 deg clockwise on the X4 is 90 deg to the right: bearing 270 deg counter-clockwise.
-    np.testing.assert_allclose(x4_to_bearing(np.radians([0.0, 90.0, 359.0])), np.radians([0.0, 270.0, 1.0]),
-                               atol=1e-12)
+    np.testing.assert_allclose(x4_to_bearing(np.radians([0.0, 90.0, 359.0])), np.radians([0.0, 270.0, 1.0]), atol=1e-12)
     b = np.random.default_rng(0).uniform(0, 2 * np.pi, 1000)
     np.testing.assert_allclose(x4_to_bearing(bearing_to_x4(b)), b, atol=1e-12)
     assert (x4_to_bearing(np.array([-1e-300, 2 * np.pi])) < 2 * np.pi).all()
 
 
 def test_sample_lines_as_the_thesis_esp32_writes_them():
-    out = format_sample_lines(np.array([10.0 + 1 / 128, 20.5, 30.0, 40.0]), np.array([523.25, 0.0, 1000.25, 1000.0]),
-                              np.array([0.0, 359.999999, 12.5, 720.0]))
+    out = format_sample_lines(
+        np.array([10.0 + 1 / 128, 20.5, 30.0, 40.0]),
+        np.array([523.25, 0.0, 1000.25, 1000.0]),
+        np.array([0.0, 359.999999, 12.5, 720.0]),
+    )
     # 1/64-degree truncation, 0 mm kept, > 1000 mm dropped, yaw 0 written as 360, 5 decimals
     assert out == b"10.00000,523.25000,360.00000\n20.50000,0.00000,360.00000\n40.00000,1000.00000,360.00000\n"
-    assert format_sample_lines(np.array([10.0 + 1 / 128]), np.array([1.0]), np.array([1.0]),
-                               truncate_angle=False) == b"10.00781,1.00000,1.00000\n"
+    assert (
+        format_sample_lines(np.array([10.0 + 1 / 128]), np.array([1.0]), np.array([1.0]), truncate_angle=False)
+        == b"10.00781,1.00000,1.00000\n"
+    )
     # against the Arduino-style line of each sample, one by one
     rng = np.random.default_rng(3)
     a, d, y = rng.uniform(0, 360, 500), rng.uniform(0, 1200, 500), rng.uniform(-720, 720, 500)
@@ -58,8 +63,18 @@ def test_sample_lines_as_the_thesis_esp32_writes_them():
 def test_line_parser_in_random_chunks_with_garbage():
     rng = np.random.default_rng(1)
     good, stream, bad_bytes = [], bytearray(), 0
-    bad_lines = [b"garbage\n", b"1,2\n", b"1,2,3,4\n", b"nan,1,1\n", b"400,1,1\n", b"1,-5,1\n", b"\xff\xfe,1,1\n",
-                 b"x" * 200 + b"\n", b"\n", b"1.5,2.5,inf\n"]
+    bad_lines = [
+        b"garbage\n",
+        b"1,2\n",
+        b"1,2,3,4\n",
+        b"nan,1,1\n",
+        b"400,1,1\n",
+        b"1,-5,1\n",
+        b"\xff\xfe,1,1\n",
+        b"x" * 200 + b"\n",
+        b"\n",
+        b"1.5,2.5,inf\n",
+    ]
     for i in range(400):
         if i % 7 == 3:
             line = bad_lines[i % len(bad_lines)]
@@ -72,7 +87,7 @@ def test_line_parser_in_random_chunks_with_garbage():
     parser, got, pos = TextLineParser(), [], 0
     while pos < len(stream):
         k = int(rng.integers(1, 90))
-        got.append(np.column_stack(parser.feed(bytes(stream[pos:pos + k]))))
+        got.append(np.column_stack(parser.feed(bytes(stream[pos : pos + k]))))
         pos += k
     got = np.concatenate(got)
     np.testing.assert_allclose(got, np.array(good), atol=5e-6)
@@ -118,15 +133,22 @@ def test_bad_arguments_are_refused_with_clear_errors():
         RobotLink("127.0.0.1", 80, key=b"x" * 65)
     with pytest.raises(ValueError, match="backoff"):
         RobotLink("127.0.0.1", 80, backoff=(1.0, 0.5))
-    for name, bad, error in (("connect_timeout", 0.0, ValueError), ("detect_timeout", "1", TypeError),
-                             ("ping_interval", math.inf, ValueError)):
+    for name, bad, error in (
+        ("connect_timeout", 0.0, ValueError),
+        ("detect_timeout", "1", TypeError),
+        ("ping_interval", math.inf, ValueError),
+    ):
         with pytest.raises(error, match=name):
             RobotLink("127.0.0.1", 80, **{name: bad})
     sim = load_scenario("thesis-a").simulator(0)
     with pytest.raises(ValueError, match="protocol"):
         SimRobotServer(sim, protocol="udp")
-    for name, bad, error in (("rate", 0, ValueError), ("watchdog", -0.5, ValueError), ("tick", math.nan, ValueError),
-                             ("tick", None, TypeError)):
+    for name, bad, error in (
+        ("rate", 0, ValueError),
+        ("watchdog", -0.5, ValueError),
+        ("tick", math.nan, ValueError),
+        ("tick", None, TypeError),
+    ):
         with pytest.raises(error, match=name):
             SimRobotServer(sim, **{name: bad})
     with pytest.raises(TypeError, match="Simulator"):
@@ -170,12 +192,14 @@ def test_framed_stream_equals_the_simulators(tmp_path):
     # LiDAR: a contiguous run of the simulator's samples, time by time, through X4 packets and
     # the firmware (the X4's FSA/LSA hold 1/64 degree: each beam's angle comes back within it)
     i0 = int(np.searchsorted(truth.lidar.t, got.lidar.t[0] - 1e-7))
-    ref = truth.lidar.t[i0:i0 + len(got.lidar)]
+    ref = truth.lidar.t[i0 : i0 + len(got.lidar)]
     np.testing.assert_allclose(got.lidar.t, ref, atol=1e-6)
-    assert np.max(angle_diff(got.lidar.angle, truth.lidar.angle[i0:i0 + len(ref)])) <= X4_ANGLE + WIRE_ANGLE / 2 + 1e-9
-    np.testing.assert_allclose(got.lidar.range, truth.lidar.range[i0:i0 + len(ref)], atol=1e-9)  # 1/4 mm both
+    assert (
+        np.max(angle_diff(got.lidar.angle, truth.lidar.angle[i0 : i0 + len(ref)])) <= X4_ANGLE + WIRE_ANGLE / 2 + 1e-9
+    )
+    np.testing.assert_allclose(got.lidar.range, truth.lidar.range[i0 : i0 + len(ref)], atol=1e-9)  # 1/4 mm both
     # the X4 reports no intensity: the firmware sends 255 for a return, 0 for none
-    np.testing.assert_array_equal(got.lidar.quality, np.where(truth.lidar.range[i0:i0 + len(ref)] > 0, 255, 0))
+    np.testing.assert_array_equal(got.lidar.quality, np.where(truth.lidar.range[i0 : i0 + len(ref)] > 0, 255, 0))
     # gyro at 50 Hz: each frame holds the yaw the firmware integrated from the simulator's
     # raw readings up to the frame's time (the last reading at most 1 ms before), as float32
     j = np.searchsorted(truth.gyro.t, got.gyro.t + 1e-7, side="right") - 1
@@ -188,7 +212,11 @@ def test_framed_stream_equals_the_simulators(tmp_path):
     before = np.searchsorted(truth.encoders.t, got.encoders.t + 1e-7, side="right") - 1
     after = np.minimum(before + 1, len(truth.encoders.t) - 1)
     for side in ("left", "right"):
-        g, lo, hi = getattr(got.encoders, side), getattr(truth.encoders, side)[before], getattr(truth.encoders, side)[after]
+        g, lo, hi = (
+            getattr(got.encoders, side),
+            getattr(truth.encoders, side)[before],
+            getattr(truth.encoders, side)[after],
+        )
         assert ((np.minimum(lo, hi) <= g) & (g <= np.maximum(lo, hi))).all()
     assert got.encoders.left[-1] < -10 and got.encoders.right[-1] > 10  # command 3: left back, right forward
     # the commands sent, on the robot clock, where the simulator applied them
@@ -225,14 +253,17 @@ def test_text_stream_is_the_thesis_program_lines(tmp_path):
     # the received lines are a contiguous block of them
     n = len(got.lidar)
     d = angle_diff(ref_angle, got.lidar.angle[0]) + np.abs(ref_range - got.lidar.range[0])
-    i0 = next(i for i in np.flatnonzero(d < 1e-3)
-              if i + n <= len(ref_range) and np.allclose(ref_range[i:i + n], got.lidar.range, atol=1e-8))
-    np.testing.assert_allclose(got.lidar.range, ref_range[i0:i0 + n], atol=1e-8)  # quarter mm, 5 decimals
+    i0 = next(
+        i
+        for i in np.flatnonzero(d < 1e-3)
+        if i + n <= len(ref_range) and np.allclose(ref_range[i : i + n], got.lidar.range, atol=1e-8)
+    )
+    np.testing.assert_allclose(got.lidar.range, ref_range[i0 : i0 + n], atol=1e-8)  # quarter mm, 5 decimals
     # the X4 packet's 1/64 degree, then the thesis program's truncation to 1/64 degree
-    assert np.max(angle_diff(got.lidar.angle, ref_angle[i0:i0 + n])) <= 2 * X4_ANGLE + 1e-7
+    assert np.max(angle_diff(got.lidar.angle, ref_angle[i0 : i0 + n])) <= 2 * X4_ANGLE + 1e-7
     assert (got.lidar.quality == 0).all()
     # the yaw of each line is the gyro's at that sample
-    g = np.searchsorted(truth.gyro.t, ref_t[i0:i0 + n], side="right") - 1
+    g = np.searchsorted(truth.gyro.t, ref_t[i0 : i0 + n], side="right") - 1
     assert np.max(angle_diff(got.gyro.yaw, truth.gyro.yaw[g])) < 1e-6
     assert np.isnan(got.gyro.rate).all()
     # stamped on arrival on the link's clock
@@ -365,8 +396,9 @@ def test_text_garbage_and_a_cut_line_are_counted():
 
     got, s = replay_to_link(script, "text", 100)
     np.testing.assert_allclose(got.lidar.range * 1000, 100 + np.arange(100), atol=1e-9)
-    np.testing.assert_allclose(np.degrees(x4_to_bearing(got.lidar.angle)), [(i * 0.5) % 360 for i in range(100)],
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        np.degrees(x4_to_bearing(got.lidar.angle)), [(i * 0.5) % 360 for i in range(100)], atol=1e-9
+    )
     assert s["bad_lines"] == 3 and s["text_dropped_bytes"] == 15 + 5001 + 6
 
 
@@ -398,7 +430,7 @@ def test_log_is_on_disk_within_a_second_while_the_link_runs(tmp_path):
                 on_disk = read_log(path)
             assert not on_disk.meta["log_complete"]
             assert len(on_disk.lidar) >= len(polled.lidar) > 1000
-            np.testing.assert_array_equal(on_disk.lidar.t[:len(polled.lidar)], polled.lidar.t)
+            np.testing.assert_array_equal(on_disk.lidar.t[: len(polled.lidar)], polled.lidar.t)
             rest = collect(link, 0.2)
     last = link.poll()  # what came in while closing
     back = read_log(path)

@@ -1,6 +1,7 @@
 """The live commands: teleop moving the virtual robot, ``sim-robot`` as a process killed and
 restarted under a running link, ``run --serial`` against a pseudo-terminal fed with X4
 packets, and live mapping end to end (these need lidarmap.mapper and skip without it)."""
+
 import argparse
 import os
 import re
@@ -33,8 +34,14 @@ def parse(argv):
 
 # ------------------------------------------------------------------ teleop
 def test_key_mapping_is_the_thesis_arrows_and_esc():
-    assert {k: key_to_command(k) for k in ("up", "down", "left", "right", "esc", "space")} == \
-        {"up": 1, "down": 2, "left": 3, "right": 4, "esc": 0, "space": 0}
+    assert {k: key_to_command(k) for k in ("up", "down", "left", "right", "esc", "space")} == {
+        "up": 1,
+        "down": 2,
+        "left": 3,
+        "right": 4,
+        "esc": 0,
+        "space": 0,
+    }
     assert key_to_command("x") is None and key_to_command(None) is None
     with pytest.raises(TypeError, match="key"):
         key_to_command(27)
@@ -66,6 +73,7 @@ def test_curses_key_source_names_the_keys():
 def test_teleop_keys_move_the_virtual_robot_as_commanded():
     poses = {}
     with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), protocol="framed", keep=True) as server:
+
         def keys():
             for key, hold in (("up", 0.6), ("left", 0.4), ("esc", 0.3)):
                 poses[key] = server.pose()
@@ -79,6 +87,7 @@ def test_teleop_keys_move_the_virtual_robot_as_commanded():
 
         with RobotLink("127.0.0.1", server.port) as link:
             sent = teleop(link, keys())
+
             def commands_applied():
                 return server.call(lambda s: len(Recording.concatenate(server.history).commands))
 
@@ -100,6 +109,7 @@ def test_teleop_keys_move_the_virtual_robot_as_commanded():
 
 def test_teleop_sends_a_stop_when_interrupted():
     with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), protocol="framed") as server:
+
         def keys():
             yield "down"
             time.sleep(0.2)
@@ -130,8 +140,11 @@ def test_a_key_with_the_text_protocol_is_refused_before_connecting(capsys, tmp_p
 
 # ------------------------------------------------------------------ sim-robot as a process
 def _start_sim_robot(port, *extra):
-    proc = subprocess.Popen([sys.executable, "-m", "lidarmap.link", "sim-robot", "--scenario", "thesis-a",
-                             "--port", str(port), *extra], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lidarmap.link", "sim-robot", "--scenario", "thesis-a", "--port", str(port), *extra],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline()
     m = re.search(r"on 127\.0\.0\.1:(\d+)", line)
     assert m, f"unexpected first line {line!r}"
@@ -274,8 +287,20 @@ def test_run_connect_maps_the_virtual_robot(tmp_path, protocol):
     pytest.importorskip("lidarmap.mapper")
     with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), protocol=protocol) as server:
         out, log = tmp_path / "out", tmp_path / "run.lmlog"
-        args = parse(["run", "--connect", f"127.0.0.1:{server.port}", "--no-window", "--duration", "2.5",
-                      "--out", str(out), "--record", str(log)])
+        args = parse(
+            [
+                "run",
+                "--connect",
+                f"127.0.0.1:{server.port}",
+                "--no-window",
+                "--duration",
+                "2.5",
+                "--out",
+                str(out),
+                "--record",
+                str(log),
+            ]
+        )
         assert args.func(args) == 0
     for name in ("map.pgm", "map.yaml", "map.png", "config.yaml"):
         assert (out / name).is_file(), name
@@ -327,8 +352,9 @@ def test_run_serial_maps_from_a_pty(tmp_path, capsys):
         feeder = threading.Thread(target=_feed_x4, args=(pty, packets), daemon=True)
         feeder.start()
         out, log = tmp_path / "out", tmp_path / "x4.lmlog"
-        args = parse(["run", "--serial", pty.path, "--no-window", "--duration", "1.5", "--out", str(out),
-                      "--record", str(log)])
+        args = parse(
+            ["run", "--serial", pty.path, "--no-window", "--duration", "1.5", "--out", str(out), "--record", str(log)]
+        )
         assert args.func(args) == 0
         feeder.join(2.0)
     finally:

@@ -1,6 +1,7 @@
 """Faults end cleanly: a robot that cannot be reached, goes away, or serves someone else;
 SIGTERM. The limits are generous (a loaded machine passes); the figures the targets name
 are measured by the same runs and printed."""
+
 import os
 import re
 import signal
@@ -54,8 +55,20 @@ def _run_in_thread(argv):
 def test_run_gives_up_on_a_robot_that_went_away_and_saves(tmp_path, capsys):
     out, log = tmp_path / "out", tmp_path / "live.lmlog"
     server = SimRobotServer(load_scenario("thesis-a").simulator(seed=0), port=0).start()
-    thread, result = _run_in_thread(["run", "--connect", f"127.0.0.1:{server.port}", "--record", str(log),
-                                     "--out", str(out), "--no-window", "--give-up", "2"])
+    thread, result = _run_in_thread(
+        [
+            "run",
+            "--connect",
+            f"127.0.0.1:{server.port}",
+            "--record",
+            str(log),
+            "--out",
+            str(out),
+            "--no-window",
+            "--give-up",
+            "2",
+        ]
+    )
     try:
         assert wait_until(lambda: server.stats()["bytes_sent"] > 200_000, 30.0)  # a few revolutions
     finally:
@@ -82,8 +95,18 @@ def test_run_on_a_busy_robot_names_the_driver_and_saves_nothing(tmp_path, capsys
             assert links[2].command(3)  # the first motion command: this client drives
             assert wait_until(lambda: server.driver is not None, 10.0)
             driver = server.driver
-            thread, result = _run_in_thread(["run", "--connect", f"127.0.0.1:{server.port}", "--out",
-                                             str(tmp_path / "out"), "--no-window", "--give-up", "5"])
+            thread, result = _run_in_thread(
+                [
+                    "run",
+                    "--connect",
+                    f"127.0.0.1:{server.port}",
+                    "--out",
+                    str(tmp_path / "out"),
+                    "--no-window",
+                    "--give-up",
+                    "5",
+                ]
+            )
             thread.join(60.0)
         finally:
             for link in links:
@@ -98,9 +121,25 @@ def test_run_on_a_busy_robot_names_the_driver_and_saves_nothing(tmp_path, capsys
 def test_sigterm_saves_the_outputs_and_the_recording(tmp_path):
     out, log = tmp_path / "out", tmp_path / "live.lmlog"
     with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), port=0) as server:
-        proc = subprocess.Popen([sys.executable, "-m", "lidarmap", "run", "--connect", f"127.0.0.1:{server.port}",
-                                 "--record", str(log), "--out", str(out), "--no-window"],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "lidarmap",
+                "run",
+                "--connect",
+                f"127.0.0.1:{server.port}",
+                "--record",
+                str(log),
+                "--out",
+                str(out),
+                "--no-window",
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             assert wait_until(lambda: log.exists() and log.stat().st_size > 300_000, 60.0, period=0.1)
             proc.send_signal(signal.SIGTERM)

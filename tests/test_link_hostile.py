@@ -1,6 +1,7 @@
 """No client can take the virtual robot down, whatever it sends and however it goes away; the
 robot obeys the protocol's speed limits; no bound firmware object crashes the interpreter when
 several threads use it at once. All sockets on 127.0.0.1, every wait bounded."""
+
 import math
 import socket
 import struct
@@ -103,8 +104,14 @@ def _oversized(port, i):
     s.close()
 
 
-KINDS = {"ordinary": _ordinary, "reset": _reset_session, "half-closed": _half_closed,
-         "never-reading": _never_reading, "garbage": _garbage, "oversized": _oversized}
+KINDS = {
+    "ordinary": _ordinary,
+    "reset": _reset_session,
+    "half-closed": _half_closed,
+    "never-reading": _never_reading,
+    "garbage": _garbage,
+    "oversized": _oversized,
+}
 
 
 def run_hostile_sessions(server, per_kind):
@@ -234,8 +241,10 @@ def _hammer(fn, threads=4):
 
 def _x4_packet(first_deg, n=40):
     from lidarmap._core import encode_x4_packet
-    return encode_x4_packet(False, 0, int(first_deg * 64) % 23040, int(first_deg * 64 + 64) % 23040,
-                            np.full(n, 4000, dtype=np.uint16))
+
+    return encode_x4_packet(
+        False, 0, int(first_deg * 64) % 23040, int(first_deg * 64 + 64) % 23040, np.full(n, 4000, dtype=np.uint16)
+    )
 
 
 def test_one_x4_decoder_fed_from_four_threads():
@@ -280,8 +289,17 @@ def test_one_virtual_robot_and_parsers_used_from_four_threads():
         for i in range(200):
             t = robot.time_us + 1000
             robot.receive(b"1\n" if k % 2 else proto.encode_ping(i, 0), t)
-            robot.step(t + 1000, empty_i, empty_f, np.zeros(0, dtype=np.uint16), np.array([t + 500]),
-                       np.zeros(1, dtype=np.int16), empty_i, empty_i, empty_i)
+            robot.step(
+                t + 1000,
+                empty_i,
+                empty_f,
+                np.zeros(0, dtype=np.uint16),
+                np.array([t + 500]),
+                np.zeros(1, dtype=np.int16),
+                empty_i,
+                empty_i,
+                empty_i,
+            )
             robot.take_output()
             robot.take_motion()
             robot.counters()

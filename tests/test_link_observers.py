@@ -3,6 +3,7 @@
 The first client to send a motion command drives; the others get the stream and their motion
 commands are refused ("not_driver"), a stop excepted. Nothing an observer does disturbs the
 driver's stream. Bounded waits only: no count of events in a time window."""
+
 import numpy as np
 
 from lidarmap.link import RobotLink, SimRobotServer

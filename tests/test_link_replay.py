@@ -3,6 +3,7 @@ it maps, recorded; the recording replayed gives the same trajectory and the same
 
 Nothing here depends on timing: whatever the machine's load does to when the chunks arrive,
 the recording holds them as they came, and the replay feeds them alike."""
+
 import numpy as np
 import pytest
 
@@ -75,8 +76,12 @@ def test_a_log_whose_clock_starts_late_is_fed_whole(tmp_path):
     # The robot's clock had run 500 s before the recording began: every row is mapped
     # (pieces were cut from t = 0, so a late clock fed nothing at all).
     rec = load_scenario("thesis-a").simulator(seed=0).advance(3.0)
-    late = Recording(**{n: type(s)(**{c: (v + 500.0 if c == "t" else v) for c, v in s.columns().items()})
-                        for n, s in rec.streams().items()})
+    late = Recording(
+        **{
+            n: type(s)(**{c: (v + 500.0 if c == "t" else v) for c, v in s.columns().items()})
+            for n, s in rec.streams().items()
+        }
+    )
     path = write_log(tmp_path / "late.lmlog", late)
     a, b = replay(path).mapper, Mapper()
     feed_recording(b, rec)

@@ -1,6 +1,7 @@
 """Safety and access over loopback sockets: the virtual robot's 500 ms watchdog, heartbeats,
 the pre-shared key (wrong keys and replays refused, a stop always obeyed), and reconnection
 with back-off after the server goes away."""
+
 import socket
 import time
 

@@ -1,4 +1,5 @@
 """Loop closure: closures measured against the truth, the optimised graph against the truth."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -44,8 +45,10 @@ def test_closures_measure_the_true_relative_pose_not_the_drifted_estimate():
         # Measured: median 2 mm, worst 12 mm and 0.5 degrees (10 mm range noise).
         assert err < 0.02 and abs(c.relative[2] - want[2]) < math.radians(0.75)
         assert np.hypot(*(drifted[:2] - want[:2])) < 1.0  # the estimate was near enough to search
-    worst = max(abs(compose(inverse(est[c.old]), est[c.new])[2] - compose(inverse(truth[c.old]), truth[c.new])[2])
-                for c in found)
+    worst = max(
+        abs(compose(inverse(est[c.old]), est[c.new])[2] - compose(inverse(truth[c.old]), truth[c.new])[2])
+        for c in found
+    )
     assert worst > math.radians(5)  # ... and off by up to 12 degrees of heading
 
 

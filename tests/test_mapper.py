@@ -1,4 +1,5 @@
 """The mapper end to end on the virtual robot: ground truth, obstacles, one code path, config, CLI."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -115,8 +116,16 @@ def test_bad_input_is_refused():
 def test_cli_demo_writes_every_output(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--scenario", "thesis-a", "--out", str(out), "--no-window"]) == 0
-    for name in ("map.pgm", "map.yaml", "map.png", "trajectory_predicted.tum", "trajectory_corrected.tum",
-                 "trajectory_groundtruth.tum", "config.yaml", "obstacles.csv"):
+    for name in (
+        "map.pgm",
+        "map.yaml",
+        "map.png",
+        "trajectory_predicted.tum",
+        "trajectory_corrected.tum",
+        "trajectory_groundtruth.tum",
+        "config.yaml",
+        "obstacles.csv",
+    ):
         assert (out / name).stat().st_size > 0, name
     rows = (out / "obstacles.csv").read_text().splitlines()
     assert rows[0] == "obstacle,true_mm,map_mm,error_mm" and len(rows) == 4
@@ -124,7 +133,10 @@ def test_cli_demo_writes_every_output(tmp_path, capsys):
     assert np.mean(errors) < 20.0 and max(errors) < 35.0  # measured: MAE 10.4 mm, worst 22 mm
     assert len(read_tum(out / "trajectory_corrected.tum")) > 30
     assert "MAE" in capsys.readouterr().out
-    assert main(["eval", str(out / "trajectory_corrected.tum"), "--groundtruth", str(out / "trajectory_groundtruth.tum")]) == 0
+    assert (
+        main(["eval", str(out / "trajectory_corrected.tum"), "--groundtruth", str(out / "trajectory_groundtruth.tum")])
+        == 0
+    )
     assert main(["replay", str(tmp_path / "missing.clf")]) == 2
 
 
@@ -224,7 +236,7 @@ def test_drawn_map_shows_a_one_cell_wall_at_the_figures_resolution():
     inv = ax.transData.transform
     (x0, yw), (x1, _) = inv((-25.0, 10.0)), inv((25.0, 10.0))
     h = rgb.shape[0]
-    band = rgb[h - int(round(yw)) - 2:h - int(round(yw)) + 3, int(x0):int(x1)].sum(axis=2).min(axis=0)
+    band = rgb[h - int(round(yw)) - 2 : h - int(round(yw)) + 3, int(x0) : int(x1)].sum(axis=2).min(axis=0)
     plt.close(fig)
     assert np.mean(band < 200) > 0.9  # dark (sum of RGB < 200 of 765) in > 90 % of the columns
 
@@ -285,7 +297,9 @@ def test_deskew_turns_with_the_gyro_not_the_quantised_encoders():
     m = Mapper()
     m._revolution_start_t, m._revolution_start_pose = 0.0, np.zeros(3)
     m._dead_reckoning = np.array([0.0, 0.0, 0.3])
-    m.motion.take_gyro(GyroReadings(t=np.linspace(-0.1, 0.2, 31), rate=np.full(31, w), yaw=w * np.linspace(-0.1, 0.2, 31)))
+    m.motion.take_gyro(
+        GyroReadings(t=np.linspace(-0.1, 0.2, 31), rate=np.full(31, w), yaw=w * np.linspace(-0.1, 0.2, 31))
+    )
     out = m._deskew(pts, t, T)
     # Where the end pose (heading w T) sees each world point.
     world = np.column_stack([r * np.cos(heading + bearing), r * np.sin(heading + bearing)])

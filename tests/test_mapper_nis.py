@@ -1,4 +1,5 @@
 """Mapper.nis records the NIS of every filter update, as the filter computed it."""
+
 from __future__ import annotations
 
 import numpy as np

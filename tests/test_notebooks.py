@@ -5,6 +5,7 @@ output in a temporary directory) before nbclient executes it on the ``python3`` 
 (jupyter_client starts it with this interpreter). The widgets' callbacks are driven by the
 notebooks' own cells, so their outputs are checked here.
 """
+
 from __future__ import annotations
 
 import csv
@@ -31,8 +32,9 @@ def execute(name: str, overrides: str, cwd: Path, timeout: int = 180):
     old = os.environ.get("MPLBACKEND")
     os.environ["MPLBACKEND"] = "Agg"  # inherited by the kernel
     try:
-        nbclient.NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                                resources={"metadata": {"path": str(cwd)}}).execute()
+        nbclient.NotebookClient(
+            nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}
+        ).execute()
     finally:
         if old is None:
             os.environ.pop("MPLBACKEND", None)
@@ -66,8 +68,12 @@ def test_ekf_tuning_notebook_reruns_from_its_widgets(tmp_path):
     # The figure is also stored as PNG outputs, which a reader of the file sees without a kernel.
     assert png_outputs(nb) >= 6
     # On the office loop the filter beats dead reckoning and both extremes of trust.
-    office = {k: (float(c), float(p)) for k, c, p in re.findall(
-        r"office, ([a-z ()]+?): ATE corrected ([0-9.]+) mm, predicted \(dead reckoning\) ([0-9.]+) mm", text)}
+    office = {
+        k: (float(c), float(p))
+        for k, c, p in re.findall(
+            r"office, ([a-z ()]+?): ATE corrected ([0-9.]+) mm, predicted \(dead reckoning\) ([0-9.]+) mm", text
+        )
+    }
     assert len(office) == 3, text
     best = office["default (noise from the error model)"]
     assert best[0] < 0.5 * best[1]
@@ -78,8 +84,13 @@ def test_thesis_notebook_regenerates_the_figures_and_tables(tmp_path):
     out = tmp_path / "figures"
     nb, text = execute("thesis.ipynb", f"OUT = {str(out)!r}\nTUNE = False\nDURATION = 4.0", tmp_path)
     assert "forward: v = 439.8 mm/s" in text and "no 2 pi jump" in text
-    for name in ("fig21_scenario_a_standing_still.png", "fig27_scenario_b_corrected.png", "table2_scenario_a.md",
-                 "table3_scenario_b.csv", "configurations.md"):
+    for name in (
+        "fig21_scenario_a_standing_still.png",
+        "fig27_scenario_b_corrected.png",
+        "table2_scenario_a.md",
+        "table3_scenario_b.csv",
+        "configurations.md",
+    ):
         assert (out / name).is_file(), name
     # The tables hold the boards' hand-measured distances, and without TUNE no tuned configuration.
     from lidarmap.figures import CONFIGURATIONS, SCENARIOS

@@ -1,4 +1,5 @@
 """Board distances measured on the map: synthetic grids with known occupied cells."""
+
 from __future__ import annotations
 
 import math
@@ -140,10 +141,16 @@ def test_a_board_inserted_by_ray_casting_is_measured_within_half_a_cell():
     assert abs(d - math.hypot(*mid)) <= 0.02
 
 
-@pytest.mark.parametrize("kwargs, err", [
-    (dict(window=0.0), ValueError), (dict(window=-1.0), ValueError), (dict(window=float("nan")), ValueError),
-    (dict(window="big"), TypeError), (dict(threshold=1.0), ValueError),
-])
+@pytest.mark.parametrize(
+    "kwargs, err",
+    [
+        (dict(window=0.0), ValueError),
+        (dict(window=-1.0), ValueError),
+        (dict(window=float("nan")), ValueError),
+        (dict(window="big"), TypeError),
+        (dict(threshold=1.0), ValueError),
+    ],
+)
 def test_bad_options(kwargs, err):
     g = grid_with([(57, 55)])
     with pytest.raises(err, match="window|threshold"):

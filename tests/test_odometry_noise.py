@@ -1,4 +1,5 @@
 """The default preset's wheel-odometry noise, and what it buys: corrected beats predicted."""
+
 from __future__ import annotations
 
 import dataclasses

@@ -1,6 +1,7 @@
 """The pose graph from Python: a square driven three times against its ground truth, robust
 kernels against wrong loop closures, SciPy's least squares as an independent reference,
 batch edges against one-by-one edges, and bad input."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -161,7 +162,9 @@ def test_batch_edges_equal_one_by_one(truth):
         b.add_node(p)
     info = np.stack([np.diag(1.0 / s**2) for s in sig])
     ids = a.add_edges(i, j, z, info, kernel="huber", kernel_scale=2.0)
-    ids_b = [b.add_edge(int(p), int(q), zz, inf, kernel="huber", kernel_scale=2.0) for p, q, zz, inf in zip(i, j, z, info)]
+    ids_b = [
+        b.add_edge(int(p), int(q), zz, inf, kernel="huber", kernel_scale=2.0) for p, q, zz, inf in zip(i, j, z, info)
+    ]
     assert list(ids) == ids_b
     ra, rb = a.optimize(), b.optimize()
     np.testing.assert_array_equal(a.poses, b.poses)

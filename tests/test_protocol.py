@@ -1,5 +1,6 @@
 """lidarmap.protocol: layout checked with struct/zlib/hmac, round trips, and a decoder that
 survives garbage, truncation, bad CRCs, oversized lengths and floods."""
+
 import hashlib
 import hmac
 import struct
@@ -18,10 +19,10 @@ T = P.MESSAGE_TYPES
 def parse(frame):
     """Independent reading of a frame with struct and zlib."""
     sync, ver, typ, length, seq, t = struct.unpack_from("<2sBBHIQ", frame)
-    payload = frame[18:18 + length]
+    payload = frame[18 : 18 + length]
     (crc,) = struct.unpack_from("<I", frame, 18 + length)
     assert len(frame) == 22 + length
-    return sync, ver, typ, seq, t, payload, crc == zlib.crc32(frame[:18 + length])
+    return sync, ver, typ, seq, t, payload, crc == zlib.crc32(frame[: 18 + length])
 
 
 def test_frame_layout_matches_protocol_md():
@@ -57,8 +58,17 @@ def test_every_message_type_round_trips():
     frames = [
         P.encode_gyro(1, 10, 0.25, 6.0),
         P.encode_encoders(2, 20, -7, 1 << 30, -60.5, 120.0),
-        P.encode_status(3, 30, command=4, flags=P.STATUS_WATCHDOG_TRIPPED, scan_rate=8.12, rx_frames=9,
-                        rx_crc_errors=1, rx_dropped_bytes=44, auth_failures=2),
+        P.encode_status(
+            3,
+            30,
+            command=4,
+            flags=P.STATUS_WATCHDOG_TRIPPED,
+            scan_rate=8.12,
+            rx_frames=9,
+            rx_crc_errors=1,
+            rx_dropped_bytes=44,
+            auth_failures=2,
+        ),
         P.encode_discrete_command(4, 40, 3),
         P.encode_discrete_command(5, 50, 1, key=key),
         P.encode_velocity_command(6, 60, 0.3, -1.25, key=key),
@@ -127,7 +137,7 @@ def test_random_chunks_with_garbage_between_frames():
     dec, got, pos = P.FrameDecoder(), [], 0
     while pos < len(stream):
         k = int(rng.integers(1, 3000))
-        got += dec.feed(bytes(stream[pos:pos + k]))
+        got += dec.feed(bytes(stream[pos : pos + k]))
         pos += k
     assert [m.seq for m in got] == list(range(400))
     assert [m.angles.size for m in got] == sent
@@ -163,10 +173,12 @@ def test_oversized_length_is_rejected_and_resynchronised():
 
 def test_malformed_and_unknown_payloads_are_skipped_and_counted():
     dec = P.FrameDecoder()
-    frames = (_core.encode_frame(T["GYRO"], 1, 1, b"\x00" * 7)      # wrong length for its type
-              + _core.encode_frame(T["COMMAND_DISCRETE"], 2, 2, b"\x09")  # command out of range
-              + _core.encode_frame(0x7F, 3, 3, b"abc")                # unknown type
-              + P.encode_ping(4, 4))
+    frames = (
+        _core.encode_frame(T["GYRO"], 1, 1, b"\x00" * 7)  # wrong length for its type
+        + _core.encode_frame(T["COMMAND_DISCRETE"], 2, 2, b"\x09")  # command out of range
+        + _core.encode_frame(0x7F, 3, 3, b"abc")  # unknown type
+        + P.encode_ping(4, 4)
+    )
     (m,) = dec.feed(frames)
     assert m.seq == 4 and dec.malformed == 2 and dec.unknown == 1 and dec.frames == 4
 

@@ -1,4 +1,5 @@
 """Mapping logs it was not tuned on: broken stamps, sparse scans, no odometry, large drift."""
+
 from __future__ import annotations
 
 import math
@@ -17,12 +18,15 @@ from lidarmap.synthetic import cast_rays, room_segments, scan
 
 
 # ------------------------------------------------------------------ stamps
-@pytest.mark.parametrize("stamps, reason", [
-    (np.zeros(50), "every stamp is 0"),
-    (np.full(50, 1.13486e9), "all stamps are equal"),
-    (np.r_[-1.0, -0.5, 0.0, 0.5, np.full(46, 4.29497e9)], "do not increase"),
-    (np.r_[np.arange(25) * 0.1, 4.29e9 + np.arange(25) * 0.1], "jump"),
-])
+@pytest.mark.parametrize(
+    "stamps, reason",
+    [
+        (np.zeros(50), "every stamp is 0"),
+        (np.full(50, 1.13486e9), "all stamps are equal"),
+        (np.r_[-1.0, -0.5, 0.0, 0.5, np.full(46, 4.29497e9)], "do not increase"),
+        (np.r_[np.arange(25) * 0.1, 4.29e9 + np.arange(25) * 0.1], "jump"),
+    ],
+)
 def test_unusable_stamps_are_detected_and_scans_timed_from_their_order(stamps, reason):
     c = scan_clock(stamps, period=0.2)
     assert c.source == "order" and not c.trusted and reason in c.reason
@@ -178,8 +182,12 @@ def _ring_world():
         side, u = rng.integers(4), rng.uniform(-6.5, 6.5)
         a = rng.uniform(0.2, 0.5)
         x, y = [(u, -7.6), (7.6, u), (u, 7.6), (-7.6, u)][side]
-        segs += [[x - a, y - a, x + a, y - a], [x + a, y - a, x + a, y + a], [x + a, y + a, x - a, y + a],
-                 [x - a, y + a, x - a, y - a]]
+        segs += [
+            [x - a, y - a, x + a, y - a],
+            [x + a, y - a, x + a, y + a],
+            [x + a, y + a, x - a, y + a],
+            [x - a, y + a, x - a, y - a],
+        ]
     return np.array(segs)
 
 
@@ -205,8 +213,10 @@ def _loop_with_drift(seed=0):
     # Drift about the start, so that at the revisit (keyframe 96, the start's place) the
     # estimate is 2 m and 40 deg off.
     o = truth[0]
-    est = [compose(o, compose(np.array([1.9, 0.6, math.radians(40.0)]) * min(k / 96, 1.0), compose(inverse(o), truth[k])))
-           for k in range(n)]
+    est = [
+        compose(o, compose(np.array([1.9, 0.6, math.radians(40.0)]) * min(k / 96, 1.0), compose(inverse(o), truth[k])))
+        for k in range(n)
+    ]
     return truth, np.array(est), scans
 
 
@@ -233,6 +243,7 @@ def test_search_windows_grow_with_the_path_travelled():
     poses = np.column_stack([np.arange(11.0), np.zeros(11), np.zeros(11)])
     cfg = LoopConfig()
     lin, ang = search_windows(poses, 10, cfg)
-    np.testing.assert_allclose(lin, np.minimum(cfg.global_window[0] + cfg.global_drift[0] * (10 - np.arange(10)),
-                                               cfg.global_max_window))
+    np.testing.assert_allclose(
+        lin, np.minimum(cfg.global_window[0] + cfg.global_drift[0] * (10 - np.arange(10)), cfg.global_max_window)
+    )
     assert np.all(np.diff(lin) <= 0) and np.all(ang <= math.pi)

@@ -1,6 +1,7 @@
 """ROS bags in and out: the virtual robot's runs written as ROS 2 bags (sqlite3, mcap) and
 ROS 1 bags with ``rosbags`` itself, read back and mapped; hand-made bags for the LaserScan
 conventions, /tf odometry and the laser's mount; the install hint without the extra."""
+
 from __future__ import annotations
 
 import math
@@ -130,11 +131,17 @@ def test_export_holds_the_results(thesis_a):
         assert kinds["/map"] == "nav_msgs/msg/OccupancyGrid" and kinds["/lidarmap/path"] == "nav_msgs/msg/Path"
         counts = {c.topic: c.msgcount for c in r.connections}
         assert counts["/lidarmap/pose"] == len(m.corrected) and counts["/scan"] == len(m.corrected)
-        (grid,) = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages([c for c in r.connections if c.topic == "/map"])]
-        (path,) = [r.deserialize(raw, c.msgtype) for c, _, raw in
-                   r.messages([c for c in r.connections if c.topic == "/lidarmap/path"])]
+        (grid,) = [
+            r.deserialize(raw, c.msgtype) for c, _, raw in r.messages([c for c in r.connections if c.topic == "/map"])
+        ]
+        (path,) = [
+            r.deserialize(raw, c.msgtype)
+            for c, _, raw in r.messages([c for c in r.connections if c.topic == "/lidarmap/path"])
+        ]
     rows, cols = m.grid.shape
-    assert (grid.info.height, grid.info.width) == (rows, cols) and grid.info.resolution == pytest.approx(m.grid.resolution)
+    assert (grid.info.height, grid.info.width) == (rows, cols) and grid.info.resolution == pytest.approx(
+        m.grid.resolution
+    )
     p = m.grid.probability().ravel()
     data = np.asarray(grid.data)
     seen = data >= 0
@@ -146,12 +153,14 @@ def test_export_holds_the_results(thesis_a):
 
 # ------------------------------------------------------------------ hand-made bags
 
+
 def _handmade(path, *, odom_twist=True, laser_roll=0.0, two_scans=False, use_odom=True, laser_x=0.0):
     """Three scans of 4 beams, clockwise (negative increment), a NaN, an inf and one beyond
     range_max; the laser upside down when laser_roll = pi; odometry driving at 0.5 m/s."""
     m = _Msgs(TS)
     T = m.T
     with Writer(path, version=8) as w:
+
         def topic(name, kind):
             conn = w.add_connection(name, kind, typestore=TS)
             return lambda t, msg: w.write(conn, int(t * 1e9), TS.serialize_cdr(msg, kind))
@@ -159,16 +168,25 @@ def _handmade(path, *, odom_twist=True, laser_roll=0.0, two_scans=False, use_odo
         tr = m.transform(0.0, "base_link", "laser", laser_x, 0.0, 0.0)
         tr.transform.rotation = T["Quaternion"](x=math.sin(laser_roll / 2), y=0.0, z=0.0, w=math.cos(laser_roll / 2))
         topic("/tf_static", "tf2_msgs/msg/TFMessage")(0.0, T["TFMessage"](transforms=[tr]))
-        scans = [topic("/scan", "sensor_msgs/msg/LaserScan")] + ([topic("/scan2", "sensor_msgs/msg/LaserScan")]
-                                                                 if two_scans else [])
+        scans = [topic("/scan", "sensor_msgs/msg/LaserScan")] + (
+            [topic("/scan2", "sensor_msgs/msg/LaserScan")] if two_scans else []
+        )
         put_odom = topic("/odom", "nav_msgs/msg/Odometry") if use_odom else None
         put_tf = topic("/tf", "tf2_msgs/msg/TFMessage")
         for k in range(3):
             t = 100.5 + 0.1 * k
-            scan = T["LaserScan"](header=m.header(t, "laser"), angle_min=1.0, angle_max=1.0 - 3 * 0.5,
-                                  angle_increment=-0.5, time_increment=0.01, scan_time=0.04, range_min=0.1,
-                                  range_max=5.0, ranges=np.array([1.0, np.nan, np.inf, 7.0], dtype=np.float32),
-                                  intensities=np.array([], dtype=np.float32))
+            scan = T["LaserScan"](
+                header=m.header(t, "laser"),
+                angle_min=1.0,
+                angle_max=1.0 - 3 * 0.5,
+                angle_increment=-0.5,
+                time_increment=0.01,
+                scan_time=0.04,
+                range_min=0.1,
+                range_max=5.0,
+                ranges=np.array([1.0, np.nan, np.inf, 7.0], dtype=np.float32),
+                intensities=np.array([], dtype=np.float32),
+            )
             for put in scans:
                 put(t, scan)
             pose = (0.05 * k, 0.0, 0.0)
@@ -241,10 +259,11 @@ def test_without_the_extra_a_bag_gives_the_install_hint(thesis_a, monkeypatch, c
     assert main(["replay", str(d / "ros2"), "--no-window", "--out", str(tmp_path / "o")]) == 2
     assert main(["export-bag", str(tmp_path / "new"), "--scenario", "thesis-a"]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert err == ["lidarmap replay: error: reading or writing ROS bags needs the rosbags package: "
-                   "pip install 'lidarmap[ros]'",
-                   "lidarmap export-bag: error: reading or writing ROS bags needs the rosbags package: "
-                   "pip install 'lidarmap[ros]'"]
+    assert err == [
+        "lidarmap replay: error: reading or writing ROS bags needs the rosbags package: pip install 'lidarmap[ros]'",
+        "lidarmap export-bag: error: reading or writing ROS bags needs the rosbags package: "
+        "pip install 'lidarmap[ros]'",
+    ]
 
 
 def test_max_scans_is_refused_for_a_bag(thesis_a, tmp_path, capsys):

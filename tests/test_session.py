@@ -1,5 +1,6 @@
 """Sessions: a run saved, loaded again and continued; two halves of a run mapped as two
 sessions come out as the run mapped in one go."""
+
 import doctest
 
 import numpy as np
@@ -92,13 +93,17 @@ def test_replay_saves_a_session_and_continue_extends_it(office, tmp_path, capsys
     a, b = write_log(tmp_path / "a.lmlog", first_half), write_log(tmp_path / "b.lmlog", second_half)
     assert main(["replay", str(a), "--out", str(tmp_path / "one"), "--no-window"]) == 0
     assert (tmp_path / "one" / SESSION_FILE).is_file()
-    assert main(["replay", str(b), "--continue", str(tmp_path / "one"), "--out", str(tmp_path / "two"),
-                 "--no-window"]) == 0
+    assert (
+        main(["replay", str(b), "--continue", str(tmp_path / "one"), "--out", str(tmp_path / "two"), "--no-window"])
+        == 0
+    )
     n1 = len(np.loadtxt(tmp_path / "one" / "trajectory_corrected.tum"))
     n2 = len(np.loadtxt(tmp_path / "two" / "trajectory_corrected.tum"))
     assert n2 > 1.5 * n1  # the second output holds both parts
-    assert main(["replay", str(b), "--continue", str(tmp_path / "missing"), "--out", str(tmp_path / "x"),
-                 "--no-window"]) == 2
+    assert (
+        main(["replay", str(b), "--continue", str(tmp_path / "missing"), "--out", str(tmp_path / "x"), "--no-window"])
+        == 2
+    )
     assert "no session file" in capsys.readouterr().err
 
 

@@ -1,4 +1,5 @@
 """The examples in the simulator's docstrings and in docs/log-format.md run and say what they show."""
+
 from __future__ import annotations
 
 import doctest

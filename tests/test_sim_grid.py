@@ -1,5 +1,6 @@
 """A stationary revolution of the virtual robot, inserted into the core occupancy grid,
 puts occupied cells where the world has its boards (thesis scenario A, Fig. 21)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,7 +44,7 @@ def test_stationary_revolution_marks_the_boards(name):
         near = np.hypot(*(centres[occupied] - rect.center).T) < 0.5 * rect.size[0] + 0.1
         assert near.sum() >= 3, board
         i, j = int(np.floor((mid[1] + S / 2) / C)), int(np.floor((mid[0] + S / 2) / C))
-        assert occupied[i - 1:i + 2, j - 1:j + 2].any(), board
+        assert occupied[i - 1 : i + 2, j - 1 : j + 2].any(), board
     # The space between the sensor and each board was seen free.
     for mid in sc.world.landmark_midpoints(sc.sensor_start).values():
         half = 0.5 * mid

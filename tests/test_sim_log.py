@@ -1,4 +1,5 @@
 """lidarmap's log format: bit-exact round trips, streaming writes, crashes and corruption."""
+
 from __future__ import annotations
 
 import json
@@ -109,8 +110,9 @@ def test_concurrent_writers_lose_nothing(tmp_path, run):
     path = tmp_path / "threads.lmlog"
     pieces = [run.between(t, t + 0.25) for t in np.arange(0, 5.0, 0.25)]
     with LogWriter(path, {}) as log:
-        threads = [threading.Thread(target=lambda ps=pieces[i::4]: [log.write_stream(p.lidar) for p in ps])
-                   for i in range(4)]
+        threads = [
+            threading.Thread(target=lambda ps=pieces[i::4]: [log.write_stream(p.lidar) for p in ps]) for i in range(4)
+        ]
         for t in threads:
             t.start()
         for t in threads:
@@ -151,24 +153,30 @@ def _chunk(kind: bytes, payload: bytes) -> bytes:
 
 
 def _header(**changes) -> bytes:
-    base = {"format": "lidarmap-log", "version": 1,
-            "streams": {"lidar": {"columns": [[c.name, c.dtype, c.unit] for c in LidarSamples.COLUMNS]}},
-            "meta": {}}
+    base = {
+        "format": "lidarmap-log",
+        "version": 1,
+        "streams": {"lidar": {"columns": [[c.name, c.dtype, c.unit] for c in LidarSamples.COLUMNS]}},
+        "meta": {},
+    }
     base.update(changes)
     return _chunk(b"HEAD", json.dumps(base).encode())
 
 
-@pytest.mark.parametrize("body,match", [
-    (_header(version=2), "newer than this reader"),
-    (_header(format="something-else"), "not a lidarmap-log header"),
-    (_header(streams={"lidar": {"columns": [["t", "<f4", "s"]]}}), "declares columns"),
-    (_chunk(b"HEAD", b"{not json"), "not UTF-8 JSON"),
-    (_chunk(b"DATA", b""), "must be HEAD"),
-    (_header() + _chunk(b"WHAT", b""), "unknown chunk kind"),
-    (_header() + _chunk(b"DATA", b"\x04gyro" + struct.pack("<I", 0)), "undeclared stream"),
-    (_header() + _chunk(b"DATA", b"\x05lidar" + struct.pack("<I", 3) + b"\x00" * 10), "expected"),
-    (_header() + _chunk(b"END ", b"{}") + b"junk", "after the END"),
-])
+@pytest.mark.parametrize(
+    "body,match",
+    [
+        (_header(version=2), "newer than this reader"),
+        (_header(format="something-else"), "not a lidarmap-log header"),
+        (_header(streams={"lidar": {"columns": [["t", "<f4", "s"]]}}), "declares columns"),
+        (_chunk(b"HEAD", b"{not json"), "not UTF-8 JSON"),
+        (_chunk(b"DATA", b""), "must be HEAD"),
+        (_header() + _chunk(b"WHAT", b""), "unknown chunk kind"),
+        (_header() + _chunk(b"DATA", b"\x04gyro" + struct.pack("<I", 0)), "undeclared stream"),
+        (_header() + _chunk(b"DATA", b"\x05lidar" + struct.pack("<I", 3) + b"\x00" * 10), "expected"),
+        (_header() + _chunk(b"END ", b"{}") + b"junk", "after the END"),
+    ],
+)
 def test_malformed_logs_are_refused(tmp_path, body, match):
     path = tmp_path / "bad.lmlog"
     path.write_bytes(MAGIC + body)
@@ -179,7 +187,8 @@ def test_malformed_logs_are_refused(tmp_path, body, match):
 def test_a_stream_a_newer_writer_added_is_reported_not_silently_dropped(tmp_path):
     cols = [["t", "<f8", "s"], ["x", "<f8", "m"]]
     body = _header(streams={"sonar": {"columns": cols}}) + _chunk(
-        b"DATA", b"\x05sonar" + struct.pack("<I", 2) + np.zeros(4).tobytes())
+        b"DATA", b"\x05sonar" + struct.pack("<I", 2) + np.zeros(4).tobytes()
+    )
     path = tmp_path / "future.lmlog"
     path.write_bytes(MAGIC + body)
     with pytest.warns(RuntimeWarning, match="'sonar' is not known.*2 rows"):

@@ -1,4 +1,5 @@
 """The realistic robot: per-robot systematic errors, slip that grows, single-channel encoders."""
+
 from __future__ import annotations
 
 import math
@@ -42,8 +43,9 @@ def quiet(**robot) -> SimParams:
 
 
 def test_a_turn_in_place_falls_short_by_the_effective_track_and_the_turning_slip():
-    p = quiet(slip=0.0, slip_per_acceleration=0.0, slip_per_turn_rate=0.0, motor_time_constant=0.0,
-              wheel_radius_error=0.0)
+    p = quiet(
+        slip=0.0, slip_per_acceleration=0.0, slip_per_turn_rate=0.0, motor_time_constant=0.0, wheel_radius_error=0.0
+    )
     sim = Simulator(open_floor(), params=p, seed=3)
     sim.command(3)
     sim.advance(1.0)
@@ -57,8 +59,9 @@ def test_a_turn_in_place_falls_short_by_the_effective_track_and_the_turning_slip
     # Turning slip: the faster the turn, the larger the fraction lost.
     lost = []
     for omega in (1.0, 4.0):
-        q = quiet(slip=0.0, slip_per_acceleration=0.0, motor_time_constant=0.0, wheel_radius_error=0.0,
-                  track_turn_error=0.0)
+        q = quiet(
+            slip=0.0, slip_per_acceleration=0.0, motor_time_constant=0.0, wheel_radius_error=0.0, track_turn_error=0.0
+        )
         sim = Simulator(open_floor(), params=q, seed=0)
         sim.drive(0.0, omega)
         sim.advance(1.0)

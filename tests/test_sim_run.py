@@ -1,4 +1,5 @@
 """Simulated runs: determinism, stepping with live commands, stream rates and the larger worlds."""
+
 from __future__ import annotations
 
 import math
@@ -52,8 +53,9 @@ def test_live_commands_equal_the_plan_that_holds_them():
             live.command(cmd)
         for _ in range(5):
             parts.append(live.advance(duration / 5))
-    plan = CommandPlan(tuple(PlanStep(d, None, c[1], c[2]) if isinstance(c, tuple) else PlanStep(d, c)
-                             for d, c in timeline))
+    plan = CommandPlan(
+        tuple(PlanStep(d, None, c[1], c[2]) if isinstance(c, tuple) else PlanStep(d, c) for d, c in timeline)
+    )
     planned = Simulator(world, seed=9).run(plan)
     assert Recording.concatenate(parts).equals(planned, meta=False)
     cmds = planned.commands

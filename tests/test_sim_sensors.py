@@ -1,4 +1,5 @@
 """Sensor models against their configured statistics and the thesis's equations."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -105,11 +106,18 @@ def test_stationary_scan_residuals_follow_the_noise_model():
 def test_each_sample_is_taken_from_the_pose_at_its_own_time():
     # Noise-free LiDAR and robot driving at a wall 3 m ahead: every reading is the range
     # from where the robot was at that sample, so a revolution is distorted by the motion.
-    params = SimParams().updated({
-        "lidar": {"dropout": 0.0, "sigma_near": 0.0, "sigma_relative": 0.0, "resolution": 0.0},
-        "robot": {"wheel_speed_noise": 0.0, "slip": 0.0, "slip_noise": 0.0, "motor_time_constant": 0.0,
-                  "model": "ideal"},
-    })
+    params = SimParams().updated(
+        {
+            "lidar": {"dropout": 0.0, "sigma_near": 0.0, "sigma_relative": 0.0, "resolution": 0.0},
+            "robot": {
+                "wheel_speed_noise": 0.0,
+                "slip": 0.0,
+                "slip_noise": 0.0,
+                "motor_time_constant": 0.0,
+                "model": "ideal",
+            },
+        }
+    )
     world = World.from_dict({"obstacles": [{"shape": "polyline", "points": [[3, -20], [3, 20]]}]})
     sim = Simulator(world, params=params, seed=0)
     sim.command(1)
@@ -169,8 +177,11 @@ def test_turn_on_bias_and_startup_calibration_statistics():
     residual = np.array([g._bias - g.bias_estimate for g in gyros])
     T = p.calibration_samples * p.calibration_interval
     lsb = 1 / p.sensitivity
-    expected = math.sqrt(p.white_noise_std ** 2 / p.calibration_samples + p.bias_random_walk ** 2 * T / 3
-                         + lsb ** 2 / 12 / p.calibration_samples)
+    expected = math.sqrt(
+        p.white_noise_std**2 / p.calibration_samples
+        + p.bias_random_walk**2 * T / 3
+        + lsb**2 / 12 / p.calibration_samples
+    )
     assert np.std(residual) == pytest.approx(expected, rel=0.10)
     assert abs(np.mean(residual)) < 4 * expected / math.sqrt(len(gyros))
 
@@ -192,10 +203,11 @@ def test_yaw_drift_at_rest_matches_the_error_budget():
         _, yaw, _ = g.read(np.zeros(n))
         finals.append(math.remainder(yaw[-1], 2 * math.pi))
     lsb = 1 / p.sensitivity
-    residual_var = (p.white_noise_std ** 2 + lsb ** 2 / 12) / p.calibration_samples + \
-        p.bias_random_walk ** 2 * p.calibration_samples * p.calibration_interval / 3
+    residual_var = (
+        p.white_noise_std**2 + lsb**2 / 12
+    ) / p.calibration_samples + p.bias_random_walk**2 * p.calibration_samples * p.calibration_interval / 3
     dt = 1 / p.sample_rate
-    var = residual_var * T ** 2 + (p.white_noise_std ** 2 + lsb ** 2 / 12) * dt * T + p.bias_random_walk ** 2 * T ** 3 / 3
+    var = residual_var * T**2 + (p.white_noise_std**2 + lsb**2 / 12) * dt * T + p.bias_random_walk**2 * T**3 / 3
     assert np.std(finals) == pytest.approx(math.sqrt(var), rel=0.10)
 
 
@@ -301,8 +313,18 @@ def test_thesis_command_speeds():
 
 
 def exact_robot(**robot) -> SimParams:
-    return SimParams().updated({"robot": {"wheel_speed_noise": 0.0, "slip": 0.0, "slip_noise": 0.0,
-                                          "motor_time_constant": 0.0, "model": "ideal", **robot}})
+    return SimParams().updated(
+        {
+            "robot": {
+                "wheel_speed_noise": 0.0,
+                "slip": 0.0,
+                "slip_noise": 0.0,
+                "motor_time_constant": 0.0,
+                "model": "ideal",
+                **robot,
+            }
+        }
+    )
 
 
 def test_kinematics_follow_equation_6():

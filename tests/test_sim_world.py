@@ -1,5 +1,6 @@
 """Worlds and scenarios: the thesis's test bed against Tables 2-3, the ray caster against
 analytic distances and brute force, and the world file format's errors."""
+
 from __future__ import annotations
 
 import itertools
@@ -190,23 +191,27 @@ def test_world_round_trips_through_its_dict(tmp_path):
 
 def test_angle_deg_equals_angle_in_radians():
     a = World.from_dict({"obstacles": [{"shape": "rectangle", "center": [1, 1], "size": [1, 0.1], "angle_deg": 30}]})
-    b = World.from_dict({"obstacles": [{"shape": "rectangle", "center": [1, 1], "size": [1, 0.1],
-                                        "angle": np.radians(30)}]})
+    b = World.from_dict(
+        {"obstacles": [{"shape": "rectangle", "center": [1, 1], "size": [1, 0.1], "angle": np.radians(30)}]}
+    )
     np.testing.assert_allclose(a.segments, b.segments, atol=1e-15)
 
 
-@pytest.mark.parametrize("spec,match", [
-    ({"shape": "triangle"}, "shape must be one of"),
-    ({"shape": "rectangle", "center": [0, 0], "size": [1, -1]}, "size must be positive"),
-    ({"shape": "rectangle", "center": [0], "size": [1, 1]}, "center must be a pair"),
-    ({"shape": "rectangle", "center": [0, 0], "size": [1, 1], "angle": 0, "angle_deg": 0}, "not both"),
-    ({"shape": "polyline", "points": [[0, 0]]}, "at least 2 points"),
-    ({"shape": "polyline", "points": [[0, 0], [0, 0]]}, "zero-length"),
-    ({"shape": "polyline", "points": [[0, 0, 0], [1, 1, 1]]}, "shape \\(N, 2\\)"),
-    ({"shape": "circle", "center": [0, 0], "radius": 0}, "radius must be positive"),
-    ({"shape": "circle", "center": [0, 0], "radius": 1, "sides": 2}, "sides must be"),
-    ("just text", "must be a mapping"),
-])
+@pytest.mark.parametrize(
+    "spec,match",
+    [
+        ({"shape": "triangle"}, "shape must be one of"),
+        ({"shape": "rectangle", "center": [0, 0], "size": [1, -1]}, "size must be positive"),
+        ({"shape": "rectangle", "center": [0], "size": [1, 1]}, "center must be a pair"),
+        ({"shape": "rectangle", "center": [0, 0], "size": [1, 1], "angle": 0, "angle_deg": 0}, "not both"),
+        ({"shape": "polyline", "points": [[0, 0]]}, "at least 2 points"),
+        ({"shape": "polyline", "points": [[0, 0], [0, 0]]}, "zero-length"),
+        ({"shape": "polyline", "points": [[0, 0, 0], [1, 1, 1]]}, "shape \\(N, 2\\)"),
+        ({"shape": "circle", "center": [0, 0], "radius": 0}, "radius must be positive"),
+        ({"shape": "circle", "center": [0, 0], "radius": 1, "sides": 2}, "sides must be"),
+        ("just text", "must be a mapping"),
+    ],
+)
 def test_bad_obstacles_are_refused_with_the_reason(spec, match):
     with pytest.raises(ValueError, match=match):
         World.from_dict({"obstacles": [spec]})
@@ -252,10 +257,12 @@ def test_bad_scenario_files_are_refused(tmp_path):
 
 
 def test_a_scenario_file_may_name_its_world_by_relative_path(tmp_path):
-    (tmp_path / "room.yaml").write_text(yaml.safe_dump(
-        {"obstacles": [{"shape": "rectangle", "center": [0, 0], "size": [4, 4]}]}))
-    (tmp_path / "s.yaml").write_text(yaml.safe_dump(
-        {"world": "room.yaml", "plan": {"type": "commands", "steps": [{"duration": 0.5, "command": 1}]}}))
+    (tmp_path / "room.yaml").write_text(
+        yaml.safe_dump({"obstacles": [{"shape": "rectangle", "center": [0, 0], "size": [4, 4]}]})
+    )
+    (tmp_path / "s.yaml").write_text(
+        yaml.safe_dump({"world": "room.yaml", "plan": {"type": "commands", "steps": [{"duration": 0.5, "command": 1}]}})
+    )
     sc = load_scenario(tmp_path / "s.yaml")
     assert len(sc.world.segments) == 4
     run = sc.run(seed=0)

@@ -1,4 +1,5 @@
 """lidarmap.tuning: the Q/R search improves the ATE, respects its limits, and checks its input."""
+
 from __future__ import annotations
 
 import math
@@ -11,8 +12,17 @@ from lidarmap.config import MapperConfig
 from lidarmap.evaluation import ate
 from lidarmap.recording import Recording
 from lidarmap.tuning import (
-    PARAMETERS, TuningRun, apply_values, ate_against_truth, consistency, evaluate_config, nees, parameter_values,
-    run_mapper, runs_from_scenario, tune,
+    PARAMETERS,
+    TuningRun,
+    apply_values,
+    ate_against_truth,
+    consistency,
+    evaluate_config,
+    nees,
+    parameter_values,
+    run_mapper,
+    runs_from_scenario,
+    tune,
 )
 
 
@@ -26,6 +36,7 @@ def tiny_runs():
 
 # ------------------------------------------------------------------ parameters
 
+
 def test_apply_values_sets_the_diagonals_and_fixes_r():
     base = MapperConfig.preset("default")
     assert base.ekf.r_from_icp
@@ -37,10 +48,15 @@ def test_apply_values_sets_the_diagonals_and_fixes_r():
     assert parameter_values(c, ["q_x", "q_y", "r_theta"]) == {"q_x": 3e-4, "q_y": 3e-4, "r_theta": 5e-4}
 
 
-@pytest.mark.parametrize("values, match", [
-    ({"q_xy": 0.0}, "q_xy"), ({"r_xy": -1e-3}, "r_xy"), ({"q_theta": float("nan")}, "q_theta"),
-    ({"bogus": 1.0}, "unknown parameter"),
-])
+@pytest.mark.parametrize(
+    "values, match",
+    [
+        ({"q_xy": 0.0}, "q_xy"),
+        ({"r_xy": -1e-3}, "r_xy"),
+        ({"q_theta": float("nan")}, "q_theta"),
+        ({"bogus": 1.0}, "unknown parameter"),
+    ],
+)
 def test_apply_values_refuses_bad_values(values, match):
     with pytest.raises(ValueError, match=match):
         apply_values(MapperConfig.preset("default"), values)
@@ -52,6 +68,7 @@ def test_parameter_of_a_null_setting_is_refused():
 
 
 # ------------------------------------------------------------------ measures
+
 
 def test_ate_against_truth_interpolates_the_truth_at_each_pose():
     t = np.linspace(0.0, 10.0, 1001)  # truth at 100 Hz: a circle arc
@@ -73,7 +90,7 @@ def test_nees_by_hand():
     stub = types.SimpleNamespace(corrected=corrected, covariances=P)
     got = nees(stub, truth)
     e1 = np.array([0.1, 0.1, 0.1])  # wrapped: -pi + 0.05 - (pi - 0.05) = 0.1
-    expected = [0.1 ** 2 / 0.01 + 0.2 ** 2 / 0.04 + 0.1 ** 2 / 0.01, e1 @ np.linalg.solve(P[1], e1)]
+    expected = [0.1**2 / 0.01 + 0.2**2 / 0.04 + 0.1**2 / 0.01, e1 @ np.linalg.solve(P[1], e1)]
     np.testing.assert_allclose(got[:, 1], expected, rtol=1e-12)
     np.testing.assert_allclose(got[:, 0], [0.0, 1.0])
 
@@ -92,6 +109,7 @@ def test_evaluation_matches_an_independent_ate(tiny_runs):
 
 
 # ------------------------------------------------------------------ the search
+
 
 def test_tuning_improves_the_ate_and_the_config_round_trips(tiny_runs, tmp_path):
     result = tune(tiny_runs, budget=20.0, max_evals=15, progress=False)
@@ -124,17 +142,20 @@ def test_consistency_weight_changes_the_objective(tiny_runs):
     assert ev1.objective == pytest.approx(ev0.ate * (1.0 + 2.0 * term))
 
 
-@pytest.mark.parametrize("kwargs, err, match", [
-    (dict(budget=0.0), ValueError, "budget"),
-    (dict(max_evals=1), ValueError, "max_evals"),
-    (dict(max_evals=2.5), ValueError, "max_evals"),
-    (dict(consistency_weight=-1.0), ValueError, "consistency_weight"),
-    (dict(parameters=[]), ValueError, "at least one"),
-    (dict(parameters=["q_xy", "q_xy"]), ValueError, "twice"),
-    (dict(parameters=["q_xy"], bounds={"r_xy": (1e-6, 1e-2)}), ValueError, "not tuned"),
-    (dict(parameters=["q_xy"], bounds={"q_xy": (1e-2, 1e-6)}), ValueError, "low < high"),
-    (dict(base="default"), TypeError, "MapperConfig"),
-])
+@pytest.mark.parametrize(
+    "kwargs, err, match",
+    [
+        (dict(budget=0.0), ValueError, "budget"),
+        (dict(max_evals=1), ValueError, "max_evals"),
+        (dict(max_evals=2.5), ValueError, "max_evals"),
+        (dict(consistency_weight=-1.0), ValueError, "consistency_weight"),
+        (dict(parameters=[]), ValueError, "at least one"),
+        (dict(parameters=["q_xy", "q_xy"]), ValueError, "twice"),
+        (dict(parameters=["q_xy"], bounds={"r_xy": (1e-6, 1e-2)}), ValueError, "not tuned"),
+        (dict(parameters=["q_xy"], bounds={"q_xy": (1e-2, 1e-6)}), ValueError, "low < high"),
+        (dict(base="default"), TypeError, "MapperConfig"),
+    ],
+)
 def test_bad_search_options(tiny_runs, kwargs, err, match):
     with pytest.raises(err, match=match):
         tune(tiny_runs, progress=False, **kwargs)
@@ -169,13 +190,29 @@ def test_every_parameter_has_sane_bounds():
 
 # ------------------------------------------------------------------ the command
 
+
 def test_tune_command_writes_a_loadable_config(tmp_path, capsys):
     from lidarmap.cli import build_parser
 
     parser = build_parser()
     out = tmp_path / "sub" / "config.yaml"
-    args = parser.parse_args(["tune", "thesis-b", "--out", str(out), "--seeds", "1", "--duration", "3.5",
-                              "--params", "q_xy,r_xy", "--max-evals", "5", "--no-progress"])
+    args = parser.parse_args(
+        [
+            "tune",
+            "thesis-b",
+            "--out",
+            str(out),
+            "--seeds",
+            "1",
+            "--duration",
+            "3.5",
+            "--params",
+            "q_xy,r_xy",
+            "--max-evals",
+            "5",
+            "--no-progress",
+        ]
+    )
     assert args.func(args) == 0
     cfg = MapperConfig.from_yaml(out)
     assert not cfg.ekf.r_from_icp and cfg.ekf.Q[0] == cfg.ekf.Q[1]
@@ -183,6 +220,7 @@ def test_tune_command_writes_a_loadable_config(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ runs from logs and windows
+
 
 def test_runs_from_a_log_file(tmp_path):
     from lidarmap.log import write_log
@@ -201,8 +239,9 @@ def test_split_run_windows_start_from_the_truth_with_the_gyro_rebased():
 
     run = runs_from_scenario("thesis-b", seeds=[2])[0]  # turns in place from 2 s to about 3 s
     windows = split_run(run, 1.25)
-    assert [w.name for w in windows] == [f"thesis-b seed 2 [{a}, {b}) s" for a, b in
-                                         (("0", "1.25"), ("1.25", "2.5"), ("2.5", "3.75"), ("3.75", "4.96"))]
+    assert [w.name for w in windows] == [
+        f"thesis-b seed 2 [{a}, {b}) s" for a, b in (("0", "1.25"), ("1.25", "2.5"), ("2.5", "3.75"), ("3.75", "4.96"))
+    ]
     assert sum(len(w.recording.lidar) for w in windows) == len(run.recording.lidar)
     for w in windows:
         t0 = w.recording.truth.t[0]

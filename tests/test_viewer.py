@@ -1,5 +1,6 @@
 """The Rerun viewer: ``--viewer rerun --save-rrd F`` writes what the module promises, read back
 with rerun's own RRD reader; without rerun-sdk the default window stays and rerun gives the hint."""
+
 from __future__ import annotations
 
 import sys
@@ -25,8 +26,23 @@ def test_save_rrd_holds_scans_map_trajectories_and_covariance(tmp_path, capsys):
     from rerun.chunk import RrdReader
 
     rrd = tmp_path / "run.rrd"
-    assert main(["demo", "--scenario", "thesis-a", "--out", str(tmp_path / "o"), "--no-window",
-                 "--viewer", "rerun", "--save-rrd", str(rrd)]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "--scenario",
+                "thesis-a",
+                "--out",
+                str(tmp_path / "o"),
+                "--no-window",
+                "--viewer",
+                "rerun",
+                "--save-rrd",
+                str(rrd),
+            ]
+        )
+        == 0
+    )
     assert f"wrote {rrd}" in capsys.readouterr().out
     rows, timelines = Counter(), set()
     for chunk in RrdReader(rrd).stream():
@@ -35,8 +51,12 @@ def test_save_rrd_holds_scans_map_trajectories_and_covariance(tmp_path, capsys):
     poses = len(np.loadtxt(tmp_path / "o" / "trajectory_corrected.tum"))
     for entity in ("/world/scan", "/world/robot", "/ekf/sigma_x", "/ekf/sigma_y", "/ekf/sigma_theta"):
         assert rows[entity] == poses, entity
-    for entity in ("/world/map", "/world/trajectory/predicted", "/world/trajectory/corrected",
-                   "/world/trajectory/groundtruth"):
+    for entity in (
+        "/world/map",
+        "/world/trajectory/predicted",
+        "/world/trajectory/corrected",
+        "/world/trajectory/groundtruth",
+    ):
         assert rows[entity] == 1, entity
     assert "time" in timelines
 
@@ -46,8 +66,10 @@ def test_loop_edges_join_the_closures_keyframes(keyframes):
     from lidarmap.viz.rerun import _log_loops
 
     logged = []
-    rr = SimpleNamespace(LineStrips2D=lambda strips, colors: strips,
-                         log=lambda path, value, static=False: logged.append((path, value, static)))
+    rr = SimpleNamespace(
+        LineStrips2D=lambda strips, colors: strips,
+        log=lambda path, value, static=False: logged.append((path, value, static)),
+    )
     opt = np.column_stack([np.arange(12.0), np.arange(12.0), np.zeros(12), np.zeros(12)])
     m = SimpleNamespace(loop_result=SimpleNamespace(closures=[SimpleNamespace(old=0, new=2)]), optimized=opt)
     if keyframes == "_keyframe_revolution":
@@ -62,8 +84,9 @@ def test_loop_edges_join_the_closures_keyframes(keyframes):
 
 def test_without_rerun_the_default_window_stays_and_rerun_gives_the_hint(tmp_path, monkeypatch, capsys):
     _block_rerun(monkeypatch)
-    assert main(["demo", "--scenario", "thesis-b", "--out", str(tmp_path / "o"), "--no-window",
-                 "--viewer", "rerun"]) == 2
+    assert (
+        main(["demo", "--scenario", "thesis-b", "--out", str(tmp_path / "o"), "--no-window", "--viewer", "rerun"]) == 2
+    )
     assert capsys.readouterr().err.splitlines() == [HINT]
     assert main(["demo", "--scenario", "thesis-b", "--out", str(tmp_path / "o"), "--no-window"]) == 0
 
@@ -78,7 +101,24 @@ def test_run_saves_the_live_run_for_rerun(tmp_path):
 
     rrd = tmp_path / "live.rrd"
     with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), protocol="framed") as server:
-        assert main(["run", "--connect", f"127.0.0.1:{server.port}", "--no-window", "--duration", "2.5",
-                     "--out", str(tmp_path / "out"), "--viewer", "rerun", "--save-rrd", str(rrd)]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "--connect",
+                    f"127.0.0.1:{server.port}",
+                    "--no-window",
+                    "--duration",
+                    "2.5",
+                    "--out",
+                    str(tmp_path / "out"),
+                    "--viewer",
+                    "rerun",
+                    "--save-rrd",
+                    str(rrd),
+                ]
+            )
+            == 0
+        )
     entities = {chunk.entity_path for chunk in RrdReader(rrd).stream()}
     assert {"/world/trajectory/corrected", "/ekf/sigma_x", "/world/map"} <= entities

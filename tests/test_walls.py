@@ -1,4 +1,5 @@
 """The wall-cell measure of lidarmap.accuracy.walls against maps built by hand."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,5 @@
 """lidarmap.x4 against hand-built packets and an independent pure-Python reference."""
+
 import math
 import struct
 
@@ -76,7 +77,7 @@ def test_random_packets_match_reference_in_random_chunks():
     dec, got, pos = X4Decoder(), [], 0
     while pos < len(stream):
         k = int(rng.integers(1, 700))
-        got += dec.feed(bytes(stream[pos:pos + k]))
+        got += dec.feed(bytes(stream[pos : pos + k]))
         pos += k
     assert len(got) == len(expected)
     for p, (angles, ranges) in zip(got, expected):

@@ -9,6 +9,7 @@ which differs only outside the grid), and cells outside the grid are skipped (th
 NumPy indexing wrapped negative indices round to the far side of the map). The transform
 uses ``math.cos``/``math.sin`` so that both sides evaluate eq. 2/3 with the same libm.
 """
+
 from __future__ import annotations
 
 import math

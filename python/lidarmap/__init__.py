@@ -7,6 +7,7 @@ The package by layer: ``core`` (typed wrappers of the C++ core), ``mapping``, ``
 The modules' earlier flat names (``lidarmap.protocol``, ``lidarmap.evaluation``, ...)
 keep importing: they are aliases of the moved modules (``_MOVED``).
 """
+
 from __future__ import annotations
 
 import importlib

@@ -2,6 +2,7 @@
 
 Use the typed wrappers in the lidarmap package; these names are private.
 """
+
 from __future__ import annotations
 
 from typing import Any, Dict, List, Optional, Tuple
@@ -25,8 +26,17 @@ def voxel_downsample(points: _Points, size: float) -> _Points: ...
 class IcpMatcher:
     def __init__(self, target: _Points, normal_neighbors: int = 10) -> None: ...
     def align(
-        self, source: _Points, init: _Mat3, max_distance: float, max_iterations: int, tolerance: float,
-        step_tolerance: float, method: str, kernel: str, kernel_scale: float, trim_fraction: float,
+        self,
+        source: _Points,
+        init: _Mat3,
+        max_distance: float,
+        max_iterations: int,
+        tolerance: float,
+        step_tolerance: float,
+        method: str,
+        kernel: str,
+        kernel_scale: float,
+        trim_fraction: float,
         coarse_stride: int = 8,
     ) -> Dict[str, Any]: ...
     @property
@@ -46,7 +56,9 @@ class Ekf:
     def predict_delta(self, delta: npt.NDArray[np.float64], dt: float) -> None: ...
     def update_pose(self, z: npt.NDArray[np.float64], R: _Mat3) -> float: ...
     def update_heading(self, theta: float, variance: float) -> float: ...
-    def update_linear(self, z: npt.NDArray[np.float64], H: npt.NDArray[np.float64], R: npt.NDArray[np.float64], angle_rows: List[bool]) -> float: ...
+    def update_linear(
+        self, z: npt.NDArray[np.float64], H: npt.NDArray[np.float64], R: npt.NDArray[np.float64], angle_rows: List[bool]
+    ) -> float: ...
     def set_state(self, x: npt.NDArray[np.float64], P: _Mat3) -> None: ...
     Q: _Mat3
     R: _Mat3
@@ -67,17 +79,30 @@ class PoseGraph:
     def add_node(self, pose: npt.NDArray[np.float64]) -> int: ...
     def add_nodes(self, poses: npt.NDArray[np.float64]) -> int: ...
     def add_edge(
-        self, i: int, j: int, z: npt.NDArray[np.float64], information: _Mat3, kernel: str = "none", kernel_scale: float = 1.0
+        self,
+        i: int,
+        j: int,
+        z: npt.NDArray[np.float64],
+        information: _Mat3,
+        kernel: str = "none",
+        kernel_scale: float = 1.0,
     ) -> int: ...
     def add_edges(
-        self, i: npt.NDArray[np.int64], j: npt.NDArray[np.int64], z: npt.NDArray[np.float64],
-        information: npt.NDArray[np.float64], kernel: str = "none", kernel_scale: float = 1.0,
+        self,
+        i: npt.NDArray[np.int64],
+        j: npt.NDArray[np.int64],
+        z: npt.NDArray[np.float64],
+        information: npt.NDArray[np.float64],
+        kernel: str = "none",
+        kernel_scale: float = 1.0,
     ) -> int: ...
     def fix(self, i: int, fixed: bool = True) -> None: ...
     def is_fixed(self, i: int) -> bool: ...
     def set_pose(self, i: int, pose: npt.NDArray[np.float64]) -> None: ...
     def pose(self, i: int) -> npt.NDArray[np.float64]: ...
-    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9, lambda_initial: float = 1e-7) -> Dict[str, Any]: ...
+    def optimize(
+        self, max_iterations: int = 20, tolerance: float = 1e-9, lambda_initial: float = 1e-7
+    ) -> Dict[str, Any]: ...
     def chi2(self) -> float: ...
     @property
     def poses(self) -> npt.NDArray[np.float64]: ...
@@ -140,6 +165,7 @@ class OccupancyGrid:
     def hit_log_odds(self) -> float: ...
     @property
     def miss_log_odds(self) -> float: ...
+
 # --- bind_sim.cpp: ray casting against a world of segments ------------------------------
 class RayCaster:
     """Segments (N, 4: x0, y0, x1, y1 in m) indexed in a uniform grid for ray casting."""
@@ -161,6 +187,7 @@ def cast_brute_force(
     angles: npt.NDArray[np.float64],
     max_range: float,
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]: ...
+
 # ---------------------------------------------------------------- firmware: X4 and protocol
 # (every firmware object serialises its calls: safe to share between threads)
 class X4Decoder:
@@ -173,8 +200,9 @@ class X4Decoder:
     pending_bytes: int
 
 def x4_angle_correction_deg(distance_mm: float) -> float: ...
-def encode_x4_packet(zero: bool, scan_frequency_decihertz: int, first_q6: int, last_q6: int,
-                     distances_quarter_mm: np.ndarray) -> bytes: ...
+def encode_x4_packet(
+    zero: bool, scan_frequency_decihertz: int, first_q6: int, last_q6: int, distances_quarter_mm: np.ndarray
+) -> bytes: ...
 
 X4_START_SCAN: bytes
 X4_STOP: bytes
@@ -198,12 +226,30 @@ class CommandGuard:
     failures: int
 
 def encode_frame(type: int, seq: int, time_us: int, payload: bytes) -> bytes: ...
-def encode_lidar_samples(seq: int, time_us: int, angles: np.ndarray, ranges: np.ndarray, quality: np.ndarray,
-                         revolution_start: np.ndarray, sample_interval_us: int) -> bytes: ...
+def encode_lidar_samples(
+    seq: int,
+    time_us: int,
+    angles: np.ndarray,
+    ranges: np.ndarray,
+    quality: np.ndarray,
+    revolution_start: np.ndarray,
+    sample_interval_us: int,
+) -> bytes: ...
 def encode_gyro(seq: int, time_us: int, rate: float, yaw: float) -> bytes: ...
-def encode_encoders(seq: int, time_us: int, left_ticks: int, right_ticks: int, left_rpm: float, right_rpm: float) -> bytes: ...
-def encode_status(seq: int, time_us: int, command: int, flags: int, scan_rate_centihz: int, rx_frames: int,
-                  rx_crc_errors: int, rx_dropped_bytes: int, auth_failures: int) -> bytes: ...
+def encode_encoders(
+    seq: int, time_us: int, left_ticks: int, right_ticks: int, left_rpm: float, right_rpm: float
+) -> bytes: ...
+def encode_status(
+    seq: int,
+    time_us: int,
+    command: int,
+    flags: int,
+    scan_rate_centihz: int,
+    rx_frames: int,
+    rx_crc_errors: int,
+    rx_dropped_bytes: int,
+    auth_failures: int,
+) -> bytes: ...
 def encode_discrete_command(seq: int, time_us: int, command: int, key: Optional[bytes] = None) -> bytes: ...
 def encode_velocity_command(seq: int, time_us: int, v: float, omega: float, key: Optional[bytes] = None) -> bytes: ...
 def encode_heartbeat(seq: int, time_us: int, key: Optional[bytes] = None) -> bytes: ...
@@ -219,6 +265,7 @@ PROTOCOL_SYNC: bytes
 
 # ---------------------------------------------------------------- correlative
 CORRELATION_ONE: int
+
 def correlative_angular_step(resolution: float, max_range: float) -> float: ...
 
 class CorrelationGrid:
@@ -226,11 +273,23 @@ class CorrelationGrid:
     def from_points(points: _Points, resolution: float, sigma: float, margin: float) -> CorrelationGrid: ...
     @staticmethod
     def from_probability(
-        image: npt.NDArray[np.float64], resolution: float, origin_x: float, origin_y: float, sigma: float, occupied: float
+        image: npt.NDArray[np.float64],
+        resolution: float,
+        origin_x: float,
+        origin_y: float,
+        sigma: float,
+        occupied: float,
     ) -> CorrelationGrid: ...
     def match(
-        self, scan: _Points, centre: npt.NDArray[np.float64], linear_window: float, angular_window: float,
-        angular_step: float, depth: int, min_score: float, exhaustive: bool,
+        self,
+        scan: _Points,
+        centre: npt.NDArray[np.float64],
+        linear_window: float,
+        angular_window: float,
+        angular_step: float,
+        depth: int,
+        min_score: float,
+        exhaustive: bool,
     ) -> Dict[str, Any]: ...
     def score(self, scan: _Points, pose: npt.NDArray[np.float64]) -> float: ...
     def level(self, h: int) -> Tuple[int, npt.NDArray[np.uint16]]: ...
@@ -248,6 +307,7 @@ class CorrelationGrid:
     def origin_y(self) -> float: ...
     @property
     def sigma(self) -> float: ...
+
 PROTOCOL_FRAME_OVERHEAD: int
 PROTOCOL_MAX_FRAME_SIZE: int
 PROTOCOL_TAG_SIZE: int
@@ -261,6 +321,7 @@ TEXT_MAX_COMMAND_LINE: int
 
 def limit_wheel_speeds(v: float, omega: float) -> Tuple[float, float]: ...
 def gyro_calibration_bias_dps(raw: np.ndarray) -> float: ...
+
 MPU6050_LSB_PER_DPS: float
 
 class LineCommandParser:
@@ -291,9 +352,18 @@ class VirtualRobot:
     def disconnect(self, time_us: int) -> None: ...
     def receive(self, data: bytes, time_us: int) -> None: ...
     def calibrate(self, raw: np.ndarray, start_us: int, period_us: int) -> None: ...
-    def step(self, t_end_us: int, lidar_t_us: np.ndarray, lidar_angle_deg: np.ndarray, lidar_quarter_mm: np.ndarray,
-             gyro_t_us: np.ndarray, gyro_raw: np.ndarray, encoder_t_us: np.ndarray, encoder_left: np.ndarray,
-             encoder_right: np.ndarray) -> None: ...
+    def step(
+        self,
+        t_end_us: int,
+        lidar_t_us: np.ndarray,
+        lidar_angle_deg: np.ndarray,
+        lidar_quarter_mm: np.ndarray,
+        gyro_t_us: np.ndarray,
+        gyro_raw: np.ndarray,
+        encoder_t_us: np.ndarray,
+        encoder_left: np.ndarray,
+        encoder_right: np.ndarray,
+    ) -> None: ...
     def take_output(self) -> bytes: ...
     def take_motion(self) -> List[Tuple[int, int, float, float]]: ...
     def output(self) -> Tuple[Tuple[int, int], Tuple[int, int]]: ...

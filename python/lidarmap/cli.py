@@ -18,6 +18,7 @@ Every :class:`lidarmap.Error` (a bad log, configuration or argument) and every O
 file (missing, a directory, unreadable) ends the command with one line on stderr,
 ``lidarmap CMD: error: ...``, and exit status 2; no traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,15 +41,24 @@ def _config(args):
 
 
 def _add_mapping_options(p: argparse.ArgumentParser, out_default: str) -> None:
-    p.add_argument("--preset", default="default", choices=["default", "thesis"], help="configuration preset (default: %(default)s)")
+    p.add_argument(
+        "--preset", default="default", choices=["default", "thesis"], help="configuration preset (default: %(default)s)"
+    )
     p.add_argument("--config", help="a YAML configuration file (overrides --preset; see config.yaml in any output)")
     p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
     p.add_argument("--no-window", action="store_true", help="do not open the live matplotlib window")
-    p.add_argument("--viewer", choices=["matplotlib", "rerun"], default="matplotlib",
-                   help="matplotlib (the default) or rerun: scans, map, trajectories, loop edges and the EKF's "
-                        "covariance in the Rerun viewer (extra 'viewer')")
-    p.add_argument("--save-rrd", metavar="FILE", help="with --viewer rerun: write a .rrd file (`rerun FILE` opens it) "
-                                                      "instead of spawning the viewer")
+    p.add_argument(
+        "--viewer",
+        choices=["matplotlib", "rerun"],
+        default="matplotlib",
+        help="matplotlib (the default) or rerun: scans, map, trajectories, loop edges and the EKF's "
+        "covariance in the Rerun viewer (extra 'viewer')",
+    )
+    p.add_argument(
+        "--save-rrd",
+        metavar="FILE",
+        help="with --viewer rerun: write a .rrd file (`rerun FILE` opens it) instead of spawning the viewer",
+    )
     add_image_options(p)
 
 
@@ -60,7 +70,9 @@ def _figure_size(text: str):
     except ValueError:
         w = h = float("nan")
     if len(parts) != 2 or not (0 < w <= 200 and 0 < h <= 200):
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in inches, each in (0, 200], such as 12x9, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected WIDTHxHEIGHT in inches, each in (0, 200], such as 12x9, got {text!r}"
+        )
     return (w, h)
 
 
@@ -72,9 +84,15 @@ def _dpi(text: str) -> int:
 
 def add_image_options(p: argparse.ArgumentParser) -> None:
     """``--size WxH`` (inches) and ``--dpi N`` of the PNG figures a command writes."""
-    p.add_argument("--size", type=_figure_size, metavar="WxH",
-                   help="size of map.png in inches, e.g. 12x9 (default: one map cell per pixel, at most 4000 pixels)")
-    p.add_argument("--dpi", type=_dpi, default=120, help="resolution of the PNG figures, dots per inch (default: %(default)s)")
+    p.add_argument(
+        "--size",
+        type=_figure_size,
+        metavar="WxH",
+        help="size of map.png in inches, e.g. 12x9 (default: one map cell per pixel, at most 4000 pixels)",
+    )
+    p.add_argument(
+        "--dpi", type=_dpi, default=120, help="resolution of the PNG figures, dots per inch (default: %(default)s)"
+    )
 
 
 def _write_obstacles(run, out: Path) -> Optional[float]:
@@ -98,12 +116,15 @@ def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
 
     from .mapping.session import save_session
 
-    files = run.mapper.save(out, groundtruth=run.groundtruth, title=title, dpi=getattr(args, "dpi", 120),
-                            size=getattr(args, "size", None))
+    files = run.mapper.save(
+        out, groundtruth=run.groundtruth, title=title, dpi=getattr(args, "dpi", 120), size=getattr(args, "size", None)
+    )
     files["session"] = save_session(run.mapper, out)  # for --continue and localisation later
     m = run.mapper
-    print(f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
-          f"wall {time.perf_counter() - t0:.2f} s")
+    print(
+        f"{m.stats.revolutions} revolutions/scans, {m.stats.aligned} aligned, {m.stats.rejected} rejected; "
+        f"wall {time.perf_counter() - t0:.2f} s"
+    )
     print("health: " + m.stats.health())
     if run.groundtruth is not None and len(m.corrected) > 1:
         trajectories = [("predicted", m.predicted), ("corrected", m.corrected)]
@@ -112,18 +133,26 @@ def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
         for name, traj in trajectories:
             try:
                 a = trajectory_ate(traj, run.groundtruth)
-                print(f"ATE {name} (SE(2)-aligned RMSE): {a.translation.rmse:.4f} m, max {a.translation.max:.4f} m, "
-                      f"{a.matched} poses")
+                print(
+                    f"ATE {name} (SE(2)-aligned RMSE): {a.translation.rmse:.4f} m, max {a.translation.max:.4f} m, "
+                    f"{a.matched} poses"
+                )
             except ValueError as exc:
                 print(f"ATE {name}: {exc}")
         # A turn in place barely moves the centre: only the heading tells the two apart.
-        print(f"heading RMSE predicted: {_heading_rmse(m.predicted, run.groundtruth):.1f} deg, "
-              f"corrected: {_heading_rmse(m.corrected, run.groundtruth):.1f} deg")
+        print(
+            f"heading RMSE predicted: {_heading_rmse(m.predicted, run.groundtruth):.1f} deg, "
+            f"corrected: {_heading_rmse(m.corrected, run.groundtruth):.1f} deg"
+        )
     mae = _write_obstacles(run, out)
     if mae is not None:
         print((out / "obstacles.csv").read_text().rstrip())
         print(f"obstacle distance MAE: {mae:.2f} mm")
-    print("wrote " + ", ".join(sorted(p.name for p in files.values()) + (["obstacles.csv"] if mae is not None else [])) + f" in {out}")
+    print(
+        "wrote "
+        + ", ".join(sorted(p.name for p in files.values()) + (["obstacles.csv"] if mae is not None else []))
+        + f" in {out}"
+    )
 
 
 def _heading_rmse(trajectory, truth) -> float:
@@ -209,15 +238,30 @@ def cmd_replay(args) -> int:
     _check_viewer(args)
     # --continue: the session's own configuration, unless --config says otherwise
     config = None if args.continue_from and not args.config and not args.scan_only else _config(args)
-    limits = {k: v for k, v in (("max_total_bytes", args.max_log_bytes), ("max_line_bytes", args.max_line_bytes),
-                                ("max_chunk_bytes", args.max_chunk_bytes)) if v is not None}
+    limits = {
+        k: v
+        for k, v in (
+            ("max_total_bytes", args.max_log_bytes),
+            ("max_line_bytes", args.max_line_bytes),
+            ("max_chunk_bytes", args.max_chunk_bytes),
+        )
+        if v is not None
+    }
     t0 = time.perf_counter()
     if args.scan_only:
         config.robot.odometry = False
     with warnings.catch_warnings(record=True) as caught, read_limits(**limits), salvaging(args.salvage):
         warnings.simplefilter("always", RuntimeWarning)
-        run = replay(args.log, config=config, format=args.format, max_scans=args.max_scans, progress=True,
-                     scan_period=args.scan_period, topics=topics_of(args), continue_from=args.continue_from)
+        run = replay(
+            args.log,
+            config=config,
+            format=args.format,
+            max_scans=args.max_scans,
+            progress=True,
+            scan_period=args.scan_period,
+            topics=topics_of(args),
+            continue_from=args.continue_from,
+        )
     for w in caught:  # what was skipped or repaired in the log, one line each
         if issubclass(w.category, RuntimeWarning):
             print(f"lidarmap replay: warning: {w.message}", file=sys.stderr)
@@ -227,14 +271,20 @@ def cmd_replay(args) -> int:
     dur = run.info.get("duration_s", 0.0)
     wall = time.perf_counter() - t0
     if clock is not None and not clock.trusted:
-        print(f"log: {run.info.get('format')}, {run.info.get('scans')} scans mapped in {wall:.2f} s; stamps unusable "
-              f"({clock.reason}): timed from the scan order, {clock.period:g} s apart, so no real-time factor")
+        print(
+            f"log: {run.info.get('format')}, {run.info.get('scans')} scans mapped in {wall:.2f} s; stamps unusable "
+            f"({clock.reason}): timed from the scan order, {clock.period:g} s apart, so no real-time factor"
+        )
     else:
-        print(f"log: {run.info.get('format')}, {dur:.1f} s of data mapped in {wall:.2f} s "
-              f"({dur / max(wall, 1e-9):.0f}x real time)")
+        print(
+            f"log: {run.info.get('format')}, {dur:.1f} s of data mapped in {wall:.2f} s "
+            f"({dur / max(wall, 1e-9):.0f}x real time)"
+        )
     if run.mapper.loop_result is not None:
         lr = run.mapper.loop_result
-        print(f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total")
+        print(
+            f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total"
+        )
     _finish(run, Path(args.out), Path(args.log).name, t0, args)
     _show(run, not args.no_window, args)
     return 0
@@ -269,9 +319,11 @@ def cmd_localize(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_tum(out / "trajectory_localized.tum", loc.corrected)
-    print(f"localize: {'located' if loc.located else 'NOT located'} in {args.map} after {loc.global_searches} "
-          f"global search(es); {len(loc.corrected)} poses, {seconds:.1f} s of data in {wall:.2f} s; "
-          f"wrote trajectory_localized.tum in {out}")
+    print(
+        f"localize: {'located' if loc.located else 'NOT located'} in {args.map} after {loc.global_searches} "
+        f"global search(es); {len(loc.corrected)} poses, {seconds:.1f} s of data in {wall:.2f} s; "
+        f"wrote trajectory_localized.tum in {out}"
+    )
     return 0 if loc.located else 1
 
 
@@ -281,8 +333,16 @@ def cmd_eval(args) -> int:
     if not args.relations and not args.groundtruth:
         print("eval: give --relations and/or --groundtruth", file=sys.stderr)
         return 2
-    res = evaluate(args.trajectory, relations=args.relations, groundtruth=args.groundtruth, max_dt=args.t_max_diff,
-                   align=not args.no_align, rpe_delta=args.delta, rpe_unit=args.delta_unit, all_pairs=args.all_pairs)
+    res = evaluate(
+        args.trajectory,
+        relations=args.relations,
+        groundtruth=args.groundtruth,
+        max_dt=args.t_max_diff,
+        align=not args.no_align,
+        rpe_delta=args.delta,
+        rpe_unit=args.delta_unit,
+        all_pairs=args.all_pairs,
+    )
     print(json.dumps(res, indent=2, default=float))
     return 0
 
@@ -305,7 +365,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     p = sub.add_parser("demo", help="map a virtual scenario (no robot, no network)")
-    p.add_argument("--scenario", default="thesis-b", help="thesis-a, thesis-b, office-loop, cluttered-room or a scenario YAML file (default: %(default)s)")
+    p.add_argument(
+        "--scenario",
+        default="thesis-b",
+        help="thesis-a, thesis-b, office-loop, cluttered-room or a scenario YAML file (default: %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help="simulation seed (default: %(default)s)")
     _add_mapping_options(p, "out/demo")
     p.set_defaults(func=cmd_demo)
@@ -314,50 +378,85 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="the log file (gzip or not), a ROS 1 .bag or a ROS 2 bag directory")
     p.add_argument("--format", help="carmen, breezyslam, x4, lidarmap or rosbag (default: detected)")
     p.add_argument("--max-scans", type=_positive_int, help="stop after this many scans (>= 1)")
-    p.add_argument("--salvage", action="store_true",
-                   help="read past damaged chunks of a lidarmap log: recover every later intact chunk and report "
-                        "the rows lost (default: a damaged chunk in the middle of a log is an error)")
-    p.add_argument("--max-log-bytes", type=_size, metavar="SIZE",
-                   help="largest size a log may decompress to, e.g. 16G (default: 8G)")
-    p.add_argument("--max-line-bytes", type=_size, metavar="SIZE",
-                   help="longest line of a text log, e.g. 64M (default: 16M)")
-    p.add_argument("--max-chunk-bytes", type=_size, metavar="SIZE",
-                   help="largest chunk of a lidarmap log, e.g. 1G (default: 512M)")
+    p.add_argument(
+        "--salvage",
+        action="store_true",
+        help="read past damaged chunks of a lidarmap log: recover every later intact chunk and report "
+        "the rows lost (default: a damaged chunk in the middle of a log is an error)",
+    )
+    p.add_argument(
+        "--max-log-bytes",
+        type=_size,
+        metavar="SIZE",
+        help="largest size a log may decompress to, e.g. 16G (default: 8G)",
+    )
+    p.add_argument(
+        "--max-line-bytes", type=_size, metavar="SIZE", help="longest line of a text log, e.g. 64M (default: 16M)"
+    )
+    p.add_argument(
+        "--max-chunk-bytes", type=_size, metavar="SIZE", help="largest chunk of a lidarmap log, e.g. 1G (default: 512M)"
+    )
     p.add_argument("--scan-only", action="store_true", help="ignore the log's odometry: motion from matching alone")
-    p.add_argument("--continue", dest="continue_from", metavar="DIR",
-                   help="extend the session saved in DIR (session.lmsession, written beside map.* by every "
-                        "command) from its last pose; loops between the old and the new part close")
-    p.add_argument("--scan-period", type=float, metavar="S",
-                   help="seconds between scans, used when the log's stamps are unusable (default: from the log, else 0.1)")
+    p.add_argument(
+        "--continue",
+        dest="continue_from",
+        metavar="DIR",
+        help="extend the session saved in DIR (session.lmsession, written beside map.* by every "
+        "command) from its last pose; loops between the old and the new part close",
+    )
+    p.add_argument(
+        "--scan-period",
+        type=float,
+        metavar="S",
+        help="seconds between scans, used when the log's stamps are unusable (default: from the log, else 0.1)",
+    )
     _add_mapping_options(p, "out/replay")
     from .io.bag_cli import add_export_bag_command, add_topic_options
 
     add_topic_options(p)
     p.set_defaults(func=cmd_replay)
 
-    p = sub.add_parser("localize", help="localisation only in a saved map (no map update), from a log or the robot",
-                       description="Track the robot in the map saved in --map (its session.lmsession) from a "
-                                   "lidarmap log or the robot's link; without --start the pose is found by a global "
-                                   "correlative search over the whole map.")
+    p = sub.add_parser(
+        "localize",
+        help="localisation only in a saved map (no map update), from a log or the robot",
+        description="Track the robot in the map saved in --map (its session.lmsession) from a "
+        "lidarmap log or the robot's link; without --start the pose is found by a global "
+        "correlative search over the whole map.",
+    )
     p.add_argument("log", nargs="?", help="a lidarmap log (or --connect)")
     p.add_argument("--map", required=True, help="an output folder of lidarmap holding session.lmsession")
     p.add_argument("--connect", metavar="HOST:PORT", help="the robot's address instead of a log")
     p.add_argument("--duration", type=float, metavar="S", help="with --connect: stop after S seconds")
-    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "THETA"),
-                   help="the known start in the map (m, m, rad); default: unknown, searched globally")
+    p.add_argument(
+        "--start",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "THETA"),
+        help="the known start in the map (m, m, rad); default: unknown, searched globally",
+    )
     p.add_argument("--out", default="out/localize", help="output directory (default: %(default)s)")
     p.set_defaults(func=cmd_localize)
 
     p = sub.add_parser("eval", help="evaluate a TUM trajectory (ATE/RPE, Kummerle relations)")
     p.add_argument("trajectory", help="TUM file, e.g. trajectory_corrected.tum")
     p.add_argument("--relations", help="a .relations file (Kummerle et al. 2009)")
-    p.add_argument("--groundtruth", help="a TUM file or a log with reference poses: ATE and RPE as evo_ape / evo_rpe give them")
+    p.add_argument(
+        "--groundtruth", help="a TUM file or a log with reference poses: ATE and RPE as evo_ape / evo_rpe give them"
+    )
     p.add_argument("--no-align", action="store_true", help="ATE without evo's --align (SE(3) Umeyama, no scale)")
-    p.add_argument("--delta", type=float, default=1, help="RPE pair spacing, as evo_rpe's --delta (default: %(default)s)")
-    p.add_argument("--delta-unit", choices=["f", "m"], default="f", help="RPE spacing in frames or metres (default: %(default)s)")
+    p.add_argument(
+        "--delta", type=float, default=1, help="RPE pair spacing, as evo_rpe's --delta (default: %(default)s)"
+    )
+    p.add_argument(
+        "--delta-unit", choices=["f", "m"], default="f", help="RPE spacing in frames or metres (default: %(default)s)"
+    )
     p.add_argument("--all-pairs", action="store_true", help="RPE over all pairs, as evo_rpe's --all_pairs")
-    p.add_argument("--t-max-diff", type=float, metavar="S",
-                   help="largest stamp difference of associated poses, s (default: 0.01 as evo's --t_max_diff; 0.001 for relations)")
+    p.add_argument(
+        "--t-max-diff",
+        type=float,
+        metavar="S",
+        help="largest stamp difference of associated poses, s (default: 0.01 as evo's --t_max_diff; 0.001 for relations)",
+    )
     p.set_defaults(func=cmd_eval)
 
     add_export_bag_command(sub)
@@ -368,8 +467,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     figures = _shipped("lidarmap.thesis.figures")
     if figures is not None:
-        p = sub.add_parser("figures", help="reproduce the thesis's Figures 21-27 and Tables 2-3 on the virtual robot",
-                           description=figures._DESCRIPTION)
+        p = sub.add_parser(
+            "figures",
+            help="reproduce the thesis's Figures 21-27 and Tables 2-3 on the virtual robot",
+            description=figures._DESCRIPTION,
+        )
         figures._figures_arguments(p)
 
     tuning = _shipped("lidarmap.thesis.tuning")

@@ -17,6 +17,7 @@ Every value is SI (m, rad, s; covariances in m^2 and rad^2). Two presets:
     prediction; R from the ICP covariance; a fitness/RMSE check before the filter trusts
     it; a growable grid.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -303,10 +304,24 @@ class MapperConfig:
             return cls(
                 preset_name="thesis",
                 scan=ScanConfig(min_range=0.12, max_range=1.0, deskew=False, min_points=3),
-                icp=IcpConfig(mode="scan_to_scan", method="point_to_point", max_distance=0.04, max_iterations=500,
-                              tolerance=1e-6, kernel="none", min_fitness=0.0, max_rmse=float("inf"), recover=False),
-                ekf=EkfConfig(**{k: list(v) for k, v in THESIS_EKF.items()}, r_from_icp=False, gyro_variance=None,
-                              heading_from="gyro", odometry_noise=None),
+                icp=IcpConfig(
+                    mode="scan_to_scan",
+                    method="point_to_point",
+                    max_distance=0.04,
+                    max_iterations=500,
+                    tolerance=1e-6,
+                    kernel="none",
+                    min_fitness=0.0,
+                    max_rmse=float("inf"),
+                    recover=False,
+                ),
+                ekf=EkfConfig(
+                    **{k: list(v) for k, v in THESIS_EKF.items()},
+                    r_from_icp=False,
+                    gyro_variance=None,
+                    heading_from="gyro",
+                    odometry_noise=None,
+                ),
                 grid=GridConfig(**{k: THESIS_GRID[k] for k in ("size", "resolution", "p_occ", "p_free", "growable")}),
                 loop=LoopConfig(enabled=False),
             )
@@ -342,8 +357,9 @@ class MapperConfig:
             known = {f.name for f in dataclasses.fields(current)}
             unknown = set(override) - known
             if unknown:
-                raise ConfigError(f"{where}: unknown key(s) {sorted(map(str, unknown))} in section {name!r} "
-                                  f"(known: {sorted(known)})")
+                raise ConfigError(
+                    f"{where}: unknown key(s) {sorted(map(str, unknown))} in section {name!r} (known: {sorted(known)})"
+                )
             kwargs[name] = dataclasses.replace(current, **dict(override))
         try:
             return cls(**kwargs)
@@ -391,48 +407,98 @@ class MapperConfig:
         _check(i.mode in ("scan_to_map", "scan_to_scan"), "icp.mode", "'scan_to_map' or 'scan_to_scan'")
         _check(i.method in _ICP_METHODS, "icp.method", f"one of {_ICP_METHODS}")
         _check(i.kernel in _ICP_KERNELS, "icp.kernel", f"one of {_ICP_KERNELS}")
-        for name in ("max_distance", "kernel_scale", "keyframe_distance", "keyframe_angle", "voxel", "max_shift", "max_turn"):
+        for name in (
+            "max_distance",
+            "kernel_scale",
+            "keyframe_distance",
+            "keyframe_angle",
+            "voxel",
+            "max_shift",
+            "max_turn",
+        ):
             _check(float(getattr(i, name)) > 0, f"icp.{name}", "> 0")
         _check(int(i.max_iterations) >= 1, "icp.max_iterations", ">= 1")
         _check(0.0 <= i.min_fitness <= 1.0, "icp.min_fitness", "in [0, 1]")
         _check(i.max_rmse > 0, "icp.max_rmse", "> 0 (m)")
         _check(int(i.local_map_keyframes) >= 1, "icp.local_map_keyframes", ">= 1")
         _check(int(i.local_map_min_points) >= 0, "icp.local_map_min_points", ">= 0")
-        _check(0.0 < i.recover_step <= math.pi and 0.0 <= i.recover_angle <= math.pi, "icp.recover_step/recover_angle",
-               "0 < recover_step <= pi and 0 <= recover_angle <= pi (rad)")
+        _check(
+            0.0 < i.recover_step <= math.pi and 0.0 <= i.recover_angle <= math.pi,
+            "icp.recover_step/recover_angle",
+            "0 < recover_step <= pi and 0 <= recover_angle <= pi (rad)",
+        )
         _check(0.0 <= i.recover_margin < 1.0, "icp.recover_margin", "a fitness margin in [0, 1)")
         for name, nonneg in (("P0", False), ("Q", True), ("R", False), ("r_floor", True)):
             v = np.asarray(getattr(e, name), dtype=float)
-            _check(v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),
-                   f"ekf.{name}", f"three {'non-negative' if nonneg else 'positive'} variances")
+            _check(
+                v.shape == (3,) and np.isfinite(v).all() and ((v >= 0).all() if nonneg else (v > 0).all()),
+                f"ekf.{name}",
+                f"three {'non-negative' if nonneg else 'positive'} variances",
+            )
         _check(e.gyro_variance is None or float(e.gyro_variance) > 0, "ekf.gyro_variance", "> 0 (rad^2) or null")
-        _check(e.odometry_noise is None or _three_nonnegative(e.odometry_noise), "ekf.odometry_noise", "three non-negative variance rates (m^2/m, rad^2/m, rad^2/rad) or null")
+        _check(
+            e.odometry_noise is None or _three_nonnegative(e.odometry_noise),
+            "ekf.odometry_noise",
+            "three non-negative variance rates (m^2/m, rad^2/m, rad^2/rad) or null",
+        )
         _check(e.heading_from in ("icp+gyro", "gyro"), "ekf.heading_from", "'icp+gyro' or 'gyro'")
         _check(e.icp_covariance_scale > 0, "ekf.icp_covariance_scale", "> 0")
         _check(g.size > 0 and g.resolution > 0, "grid.size/resolution", "> 0 (m)")
-        _check(g.max_size is None or (not isinstance(g.max_size, bool) and isinstance(g.max_size, (int, float))
-                                      and g.max_size > 0), "grid.max_size", "> 0 (m) or null for no limit")
+        _check(
+            g.max_size is None
+            or (not isinstance(g.max_size, bool) and isinstance(g.max_size, (int, float)) and g.max_size > 0),
+            "grid.max_size",
+            "> 0 (m) or null for no limit",
+        )
         _check(0.0 < g.p_occ < 1.0 and 0.0 < g.p_free < 1.0, "grid.p_occ/p_free", "probabilities in (0, 1)")
         _check(g.clamp > 0, "grid.clamp", "> 0")
         _check(e.gyro_variance is None or math.isfinite(e.gyro_variance), "ekf.gyro_variance", "finite (rad^2) or null")
         lp = self.loop
-        for name in ("search_radius", "voxel", "coarse_voxel", "coarse_distance", "max_distance", "max_rmse",
-                     "max_position_sigma", "max_heading_sigma", "covariance_scale", "kernel_scale"):
+        for name in (
+            "search_radius",
+            "voxel",
+            "coarse_voxel",
+            "coarse_distance",
+            "max_distance",
+            "max_rmse",
+            "max_position_sigma",
+            "max_heading_sigma",
+            "covariance_scale",
+            "kernel_scale",
+        ):
             _check(float(getattr(lp, name)) > 0, f"loop.{name}", "> 0")
-        _check(int(lp.min_separation) >= 1 and int(lp.max_visits) >= 1 and int(lp.submap_keyframes) >= 0
-               and int(lp.stride) >= 1, "loop.min_separation/max_visits/submap_keyframes/stride",
-               "min_separation >= 1, max_visits >= 1, submap_keyframes >= 0, stride >= 1")
+        _check(
+            int(lp.min_separation) >= 1
+            and int(lp.max_visits) >= 1
+            and int(lp.submap_keyframes) >= 0
+            and int(lp.stride) >= 1,
+            "loop.min_separation/max_visits/submap_keyframes/stride",
+            "min_separation >= 1, max_visits >= 1, submap_keyframes >= 0, stride >= 1",
+        )
         _check(0.0 <= lp.min_fitness <= 1.0, "loop.min_fitness", "in [0, 1]")
-        _check(len(lp.max_correction) == 2 and all(float(v) > 0 for v in lp.max_correction), "loop.max_correction",
-               "two positive limits [m, rad]")
-        _check(len(lp.odometry_sigma) == 2 and all(float(v) > 0 for v in lp.odometry_sigma) and lp.odometry_drift >= 0,
-               "loop.odometry_sigma/odometry_drift", "two positive deviations [m, rad] and a drift >= 0")
-        _check(len(lp.covariance_floor) == 3 and all(float(v) >= 0 for v in lp.covariance_floor), "loop.covariance_floor",
-               "three non-negative variances")
+        _check(
+            len(lp.max_correction) == 2 and all(float(v) > 0 for v in lp.max_correction),
+            "loop.max_correction",
+            "two positive limits [m, rad]",
+        )
+        _check(
+            len(lp.odometry_sigma) == 2 and all(float(v) > 0 for v in lp.odometry_sigma) and lp.odometry_drift >= 0,
+            "loop.odometry_sigma/odometry_drift",
+            "two positive deviations [m, rad] and a drift >= 0",
+        )
+        _check(
+            len(lp.covariance_floor) == 3 and all(float(v) >= 0 for v in lp.covariance_floor),
+            "loop.covariance_floor",
+            "three non-negative variances",
+        )
         _check(lp.kernel in _GRAPH_KERNELS, "loop.kernel", f"one of {_GRAPH_KERNELS}")
         _check(int(lp.max_iterations) >= 1 and int(lp.rounds) >= 1, "loop.max_iterations/rounds", ">= 1")
         r = self.robot
-        _check(r.wheel_radius > 0 and r.track > 0 and r.encoder_slots >= 1, "robot", "positive wheel_radius, track, encoder_slots")
+        _check(
+            r.wheel_radius > 0 and r.track > 0 and r.encoder_slots >= 1,
+            "robot",
+            "positive wheel_radius, track, encoder_slots",
+        )
         _check(r.forward_speed > 0 and r.turn_rate > 0, "robot.forward_speed/turn_rate", "> 0 (m/s, rad/s)")
 
 

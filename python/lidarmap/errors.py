@@ -23,6 +23,7 @@ that matches the mistake, so that existing ``except ValueError`` (or ``TypeError
 
 The command line prints any of them as one line ``lidarmap CMD: error: ...`` and exits 2.
 """
+
 from __future__ import annotations
 
 from typing import Optional

@@ -5,6 +5,7 @@ left, a colour bar "occupancy probability" from 0 to 1 as tall as the map; the p
 trajectory black dashed, the corrected one green dashed, the robot as a red dot; space
 outside the grid grey, as unknown; the legend below the map.
 """
+
 from __future__ import annotations
 
 from typing import Optional
@@ -34,8 +35,20 @@ def native_size(grid, *, dpi: float = 120.0, max_pixels: int = 4000, min_inches:
     return (w / 0.78, h / 0.80 + 0.9)  # the axes take about 78 % x 80 %; a row for the legend
 
 
-def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None, ax=None,
-             title: str = "", colorbar: bool = True, figsize=None, legend: str = "below"):
+def plot_map(
+    grid,
+    predicted=None,
+    corrected=None,
+    *,
+    groundtruth=None,
+    optimized=None,
+    robot=None,
+    ax=None,
+    title: str = "",
+    colorbar: bool = True,
+    figsize=None,
+    legend: str = "below",
+):
     """Draw ``grid`` with trajectories ((N, 4) [t, x, y, theta] or (N, >=2) [x, y]);
     ``optimized``: the loop-closed trajectory, drawn solid orange, wide and under the others.
 
@@ -56,14 +69,15 @@ def plot_map(grid, predicted=None, corrected=None, *, groundtruth=None, optimize
     # at a higher dpi only enlarges them), so that matplotlib's resampling drops no wall.
     bbox = ax.get_window_extent()
     prob, extent = _observed(grid, max(int(bbox.width), 1), max(int(bbox.height), 1))
-    im = ax.imshow(prob, cmap="gray_r", origin="lower", extent=extent, vmin=0.0,
-                   vmax=1.0, interpolation="nearest")
+    im = ax.imshow(prob, cmap="gray_r", origin="lower", extent=extent, vmin=0.0, vmax=1.0, interpolation="nearest")
     if colorbar:
         from mpl_toolkits.axes_grid1 import make_axes_locatable
 
         cax = make_axes_locatable(ax).append_axes("right", size="4%", pad=0.08)
         fig.colorbar(im, cax=cax, label="occupancy probability")
-    plot_trajectories(ax, predicted, corrected, groundtruth=groundtruth, optimized=optimized, robot=robot, legend=legend)
+    plot_trajectories(
+        ax, predicted, corrected, groundtruth=groundtruth, optimized=optimized, robot=robot, legend=legend
+    )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")
@@ -96,8 +110,10 @@ def _observed(grid, width: int = 800, height: int = 800, margin: float = 1.0):
     # _pooled block by block: whole k-row strips, as many as fit 2^22 cells at a time.
     n_rows, n_cols = ((i1 - i0) // k) * k, ((j1 - j0) // k) * k
     step = max(1, (1 << 22) // (n_cols * k)) * k
-    strips = [_pooled_blocks(grid.probability_window(i0 + r, i0 + min(r + step, n_rows), j0, j0 + n_cols), k)
-              for r in range(0, n_rows, step)]
+    strips = [
+        _pooled_blocks(grid.probability_window(i0 + r, i0 + min(r + step, n_rows), j0, j0 + n_cols), k)
+        for r in range(0, n_rows, step)
+    ]
     return np.concatenate(strips, axis=0), extent
 
 
@@ -129,8 +145,9 @@ def _xy(traj) -> Optional[np.ndarray]:
     return a[:, 1:3] if a.shape[1] >= 4 else a[:, :2]
 
 
-def plot_trajectories(ax, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None,
-                      legend: str = "below") -> None:
+def plot_trajectories(
+    ax, predicted=None, corrected=None, *, groundtruth=None, optimized=None, robot=None, legend: str = "below"
+) -> None:
     """Add the thesis's trajectory lines and the robot's red dot to ``ax``: the loop-closed
     trajectory (when given) wide, solid orange and underneath, the ground truth thin blue,
     the predicted black dashed and the corrected green dashed on top, so that each stays
@@ -223,6 +240,7 @@ class PngRedraw:
         for a in self.dynamic:
             a.draw(renderer)
         buf = io.BytesIO()
-        Image.frombuffer("RGBA", self.canvas.get_width_height(), self.canvas.buffer_rgba(), "raw", "RGBA", 0, 1) \
-            .save(buf, format="png", compress_level=1)
+        Image.frombuffer("RGBA", self.canvas.get_width_height(), self.canvas.buffer_rgba(), "raw", "RGBA", 0, 1).save(
+            buf, format="png", compress_level=1
+        )
         return buf.getvalue()

@@ -20,6 +20,7 @@ differ from :func:`lidarmap.accuracy.metrics.ate`, which pairs by interpolation 
 in SE(2): on planar data SE(3) Umeyama may turn the estimate over (a rotation by pi about
 an axis in the plane), which SE(2) cannot, and nearest-stamp pairing is not interpolation.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,8 +56,15 @@ class EvoStats:
         if e.size == 0:
             raise ValueError("no errors to summarise: no pose pairs")
         sq = np.power(e, 2)
-        return cls(math.sqrt(np.mean(sq)), float(np.mean(e)), float(np.median(e)), float(np.std(e)),
-                   float(np.min(e)), float(np.max(e)), float(np.sum(sq)))
+        return cls(
+            math.sqrt(np.mean(sq)),
+            float(np.mean(e)),
+            float(np.median(e)),
+            float(np.std(e)),
+            float(np.min(e)),
+            float(np.max(e)),
+            float(np.sum(sq)),
+        )
 
 
 def _nearest_indices(short_t: np.ndarray, long_t: np.ndarray, max_diff: float) -> tuple[np.ndarray, np.ndarray]:
@@ -169,7 +177,7 @@ def _pairs(poses: np.ndarray, delta: float, unit: str, all_pairs: bool, rel_delt
         dist = np.concatenate([[0.0], np.cumsum(steps)])
         out = []
         for i in range(n - 1):
-            ahead = dist[i + 1:] - dist[i]
+            ahead = dist[i + 1 :] - dist[i]
             k = int(np.argmin(np.abs(ahead - delta)))
             if abs(ahead[k] - delta) <= rel_delta_tol * delta:
                 out.append((i, i + 1 + k))
@@ -183,8 +191,17 @@ def _pairs(poses: np.ndarray, delta: float, unit: str, all_pairs: bool, rel_delt
     return np.column_stack([ids[:-1], ids[1:]]).astype(np.intp)
 
 
-def evo_rpe(estimate, reference, *, delta: float = 1, unit: str = "f", all_pairs: bool = False,
-            max_diff: float = 0.01, rel_delta_tol: float = 0.1, pairs_from_reference: bool = False) -> EvoRpe:
+def evo_rpe(
+    estimate,
+    reference,
+    *,
+    delta: float = 1,
+    unit: str = "f",
+    all_pairs: bool = False,
+    max_diff: float = 0.01,
+    rel_delta_tol: float = 0.1,
+    pairs_from_reference: bool = False,
+) -> EvoRpe:
     """``evo_rpe tum REF EST --delta D --delta_unit f|m [--all_pairs]`` on planar trajectories
     (N, 4) [t s, x m, y m, theta rad]: translation part (m) and rotation angle (deg).
 
@@ -201,8 +218,7 @@ def evo_rpe(estimate, reference, *, delta: float = 1, unit: str = "f", all_pairs
     e = between(between(ref[i, 1:4], ref[j, 1:4]), between(est[i, 1:4], est[j, 1:4]))
     flags = (" --all_pairs" if all_pairs else "") + (" --pairs_from_reference" if pairs_from_reference else "")
     text = RPE_DEFINITION.format(delta=float(delta), unit=unit, all_pairs=flags)
-    return EvoRpe(EvoStats.of(np.hypot(e[:, 0], e[:, 1])), EvoStats.of(np.degrees(np.abs(e[:, 2]))),
-                  int(i.size), text)
+    return EvoRpe(EvoStats.of(np.hypot(e[:, 0], e[:, 1])), EvoStats.of(np.degrees(np.abs(e[:, 2]))), int(i.size), text)
 
 
 def stats_dict(stats: EvoStats, unit: str, prefix: str = "") -> dict:

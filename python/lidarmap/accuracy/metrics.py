@@ -23,6 +23,7 @@ Poses are looked up by timestamp: the nearest pose within ``max_dt`` seconds, or
 ``interpolate=True`` a linear interpolation (heading along the shorter arc) between the two
 poses around the time, both within ``max_dt`` of it.
 """
+
 from __future__ import annotations
 
 import csv
@@ -61,6 +62,7 @@ __all__ = [
 
 
 # ------------------------------------------------------------------ trajectories and TUM files
+
 
 def as_trajectory(value, name: str = "trajectory", *, min_length: int = 1) -> np.ndarray:
     """Return ``value`` as a finite (N, 4) float64 array [t s, x m, y m, theta rad]."""
@@ -102,7 +104,9 @@ def read_tum(path) -> np.ndarray:
         if not toks or toks[0].startswith("#"):
             continue
         if len(toks) != 8:
-            raise LogFormatError(path, lineno, f"a TUM line needs 8 values (timestamp x y z qx qy qz qw), got {len(toks)}")
+            raise LogFormatError(
+                path, lineno, f"a TUM line needs 8 values (timestamp x y z qx qy qz qw), got {len(toks)}"
+            )
         t, x, y, _, qx, qy, qz, qw = numbers(toks, path, lineno, "TUM pose")
         if qx * qx + qy * qy + qz * qz + qw * qw == 0.0:
             raise LogFormatError(path, lineno, "the quaternion is zero")
@@ -125,6 +129,7 @@ def transform_trajectory(pose, trajectory) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ association by time
+
 
 def lookup_poses(trajectory, times, *, max_dt: float, interpolate: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Poses (K, 3) of a trajectory at the given times (K,) s, and a mask (K,) of the found ones.
@@ -184,6 +189,7 @@ def associate(estimate, reference, *, max_dt: float = 0.01, interpolate: bool = 
 
 # ------------------------------------------------------------------ statistics
 
+
 @dataclass(frozen=True)
 class ErrorStats:
     """Summary of absolute errors (the unit is the caller's: m or deg)."""
@@ -201,8 +207,14 @@ class ErrorStats:
         if e.size == 0:
             nan = float("nan")
             return cls(nan, nan, nan, nan, nan, 0)
-        return cls(float(np.sqrt(np.mean(e * e))), float(e.mean()), float(np.median(e)),
-                   float(e.std()), float(e.max()), int(e.size))
+        return cls(
+            float(np.sqrt(np.mean(e * e))),
+            float(e.mean()),
+            float(np.median(e)),
+            float(e.std()),
+            float(e.max()),
+            int(e.size),
+        )
 
 
 def _nonnegative(value, name: str) -> float:
@@ -214,6 +226,7 @@ def _nonnegative(value, name: str) -> float:
 
 # ------------------------------------------------------------------ ATE
 
+
 def align_se2(source_xy, target_xy) -> np.ndarray:
     """The rigid motion (x m, y m, phi rad) taking points ``source_xy`` (K, 2) closest to
     ``target_xy`` (K, 2) in the least-squares sense, no scale (Umeyama 1991 in 2-D,
@@ -221,7 +234,9 @@ def align_se2(source_xy, target_xy) -> np.ndarray:
     src = np.asarray(source_xy, dtype=np.float64)
     dst = np.asarray(target_xy, dtype=np.float64)
     if src.ndim != 2 or src.shape[1] != 2 or src.shape != dst.shape:
-        raise ValueError(f"source_xy and target_xy must be (K, 2) arrays of equal shape, got {src.shape} and {dst.shape}")
+        raise ValueError(
+            f"source_xy and target_xy must be (K, 2) arrays of equal shape, got {src.shape} and {dst.shape}"
+        )
     if src.shape[0] < 2:
         raise ValueError(f"an SE(2) alignment needs at least 2 associated positions, got {src.shape[0]}")
     mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
@@ -277,13 +292,16 @@ def trajectory_ate(estimate, reference, *, max_dt: float = 0.05, min_fraction: f
     truth, ok = lookup_poses(reference, est[:, 0], max_dt=_nonnegative(max_dt, "max_dt"), interpolate=True)
     n, k = len(est), int(ok.sum())
     if k < 2 or k < min_fraction * n:
-        raise ValueError(f"only {k} of {n} poses pair with a reference pose within {max_dt} s "
-                         f"(needed: {max(2, math.ceil(min_fraction * n))}); is it the right reference, on the same clock?")
+        raise ValueError(
+            f"only {k} of {n} poses pair with a reference pose within {max_dt} s "
+            f"(needed: {max(2, math.ceil(min_fraction * n))}); is it the right reference, on the same clock?"
+        )
     ref = np.column_stack([est[ok, 0], truth[ok]])
     return ate(est[ok], ref, align=True, max_dt=0.0)
 
 
 # ------------------------------------------------------------------ RPE
+
 
 @dataclass(frozen=True)
 class RpeResult:
@@ -297,8 +315,9 @@ class RpeResult:
     unit: str
 
 
-def rpe(estimate, reference, *, delta: float = 1, unit: str = "frames", max_dt: float = 0.01,
-        interpolate: bool = False) -> RpeResult:
+def rpe(
+    estimate, reference, *, delta: float = 1, unit: str = "frames", max_dt: float = 0.01, interpolate: bool = False
+) -> RpeResult:
     """Relative pose error of ``estimate`` against ``reference`` (both (N, 4) trajectories).
 
     After association by time, every associated pose i is paired with j = i + delta
@@ -324,11 +343,13 @@ def rpe(estimate, reference, *, delta: float = 1, unit: str = "frames", max_dt: 
         i = np.nonzero(j_all < n)[0]
         j = j_all[i]
     e = between(between(ref[i, 1:4], ref[j, 1:4]), between(est[i, 1:4], est[j, 1:4]))
-    return RpeResult(ErrorStats.of(np.hypot(e[:, 0], e[:, 1])), ErrorStats.of(np.degrees(e[:, 2])),
-                     int(i.size), float(delta), unit)
+    return RpeResult(
+        ErrorStats.of(np.hypot(e[:, 0], e[:, 1])), ErrorStats.of(np.degrees(e[:, 2])), int(i.size), float(delta), unit
+    )
 
 
 # ------------------------------------------------------------------ Kümmerle relations
+
 
 def read_relations(path) -> np.ndarray:
     """Read a ``.relations`` file (``t1 t2 x y z roll pitch yaw`` per line: the pose of the
@@ -343,8 +364,9 @@ def read_relations(path) -> np.ndarray:
         if not toks or toks[0].startswith("#"):
             continue
         if len(toks) != 8:
-            raise LogFormatError(path, lineno, f"a relation needs 8 values (timestamp1 timestamp2 x y z roll pitch yaw), "
-                                               f"got {len(toks)}")
+            raise LogFormatError(
+                path, lineno, f"a relation needs 8 values (timestamp1 timestamp2 x y z roll pitch yaw), got {len(toks)}"
+            )
         t1, t2, x, y, z, roll, pitch, yaw = numbers(toks, path, lineno, "relation")
         if z != 0.0 or roll != 0.0 or pitch != 0.0:
             raise LogFormatError(path, lineno, "not a planar relation (z, roll or pitch is not zero)")
@@ -378,9 +400,11 @@ class RelationResult:
         return d
 
     def __str__(self) -> str:
-        return (f"relations matched {self.matched}/{self.total}: translation {self.translation_mean_m:.4f} "
-                f"+- {self.translation_std_m:.4f} m, rotation {self.rotation_mean_deg:.3f} "
-                f"+- {self.rotation_std_deg:.3f} deg")
+        return (
+            f"relations matched {self.matched}/{self.total}: translation {self.translation_mean_m:.4f} "
+            f"+- {self.translation_std_m:.4f} m, rotation {self.rotation_mean_deg:.3f} "
+            f"+- {self.rotation_std_deg:.3f} deg"
+        )
 
 
 def relation_error(trajectory, relations, *, max_dt: float = 0.001, interpolate: bool = False) -> RelationResult:
@@ -393,7 +417,11 @@ def relation_error(trajectory, relations, *, max_dt: float = 0.001, interpolate:
     matches them exactly), or with ``interpolate=True`` an interpolation between poses within
     ``max_dt`` s. The others are not matched and are left out of the statistics.
     """
-    rel = read_relations(relations) if isinstance(relations, (str, os.PathLike)) else np.asarray(relations, dtype=np.float64)
+    rel = (
+        read_relations(relations)
+        if isinstance(relations, (str, os.PathLike))
+        else np.asarray(relations, dtype=np.float64)
+    )
     if rel.ndim != 2 or rel.shape[1] != 5:
         raise ValueError(f"relations must have shape (R, 5) [t1, t2, x, y, yaw], got {rel.shape}")
     p1, ok1 = lookup_poses(trajectory, rel[:, 0], max_dt=max_dt, interpolate=interpolate)
@@ -404,16 +432,20 @@ def relation_error(trajectory, relations, *, max_dt: float = 0.001, interpolate:
     rot = np.degrees(np.abs(err[:, 2]))
     nan = float("nan")
     return RelationResult(
-        matched=int(ok.sum()), total=int(rel.shape[0]),
+        matched=int(ok.sum()),
+        total=int(rel.shape[0]),
         translation_mean_m=float(trans.mean()) if trans.size else nan,
         translation_std_m=float(trans.std()) if trans.size else nan,
         rotation_mean_deg=float(rot.mean()) if rot.size else nan,
         rotation_std_deg=float(rot.std()) if rot.size else nan,
-        translation_errors_m=trans, rotation_errors_deg=rot, matched_mask=ok,
+        translation_errors_m=trans,
+        rotation_errors_deg=rot,
+        matched_mask=ok,
     )
 
 
 # ------------------------------------------------------------------ obstacle table
+
 
 @dataclass(frozen=True)
 class ObstacleTable:
@@ -431,14 +463,22 @@ class ObstacleTable:
             w = csv.writer(fh)
             w.writerow(["obstacle", "true_mm", "map_mm", "error_mm"])
             for name, true_mm, map_mm, err in self.rows:
-                w.writerow([name, f"{true_mm:.1f}", "" if map_mm is None else f"{map_mm:.1f}",
-                            "" if err is None else f"{err:.1f}"])
+                w.writerow(
+                    [
+                        name,
+                        f"{true_mm:.1f}",
+                        "" if map_mm is None else f"{map_mm:.1f}",
+                        "" if err is None else f"{err:.1f}",
+                    ]
+                )
 
     def __str__(self) -> str:
         lines = [f"{'obstacle':<10} {'true_mm':>8} {'map_mm':>8} {'error_mm':>9}"]
         for name, true_mm, map_mm, err in self.rows:
-            lines.append(f"{name:<10} {true_mm:8.1f} {'-' if map_mm is None else f'{map_mm:.1f}':>8} "
-                         f"{'-' if err is None else f'{err:.1f}':>9}")
+            lines.append(
+                f"{name:<10} {true_mm:8.1f} {'-' if map_mm is None else f'{map_mm:.1f}':>8} "
+                f"{'-' if err is None else f'{err:.1f}':>9}"
+            )
         lines.append("MAE: " + ("no obstacle found" if self.mae_mm is None else f"{self.mae_mm:.2f} mm"))
         return "\n".join(lines)
 
@@ -481,8 +521,17 @@ MIN_PAIRED = 0.9
 """``evaluate`` refuses when fewer than this fraction of the poses or relations pair."""
 
 
-def evaluate(trajectory_path, *, relations=None, groundtruth=None, max_dt: float | None = None,
-             align: bool = True, rpe_delta: float = 1, rpe_unit: str = "frames", all_pairs: bool = False) -> dict:
+def evaluate(
+    trajectory_path,
+    *,
+    relations=None,
+    groundtruth=None,
+    max_dt: float | None = None,
+    align: bool = True,
+    rpe_delta: float = 1,
+    rpe_unit: str = "frames",
+    all_pairs: bool = False,
+) -> dict:
     """Evaluate a TUM trajectory file; returns plain numbers (m, deg) for printing or JSON.
 
     Parameters
@@ -505,12 +554,25 @@ def evaluate(trajectory_path, *, relations=None, groundtruth=None, max_dt: float
     if relations is not None:
         r = relation_error(traj, relations, max_dt=0.001 if max_dt is None else max_dt)
         if r.matched < MIN_PAIRED * r.total:
-            raise ValueError(f"only {r.matched} of {r.total} relations of {relations} pair with poses of "
-                             f"{trajectory_path} (needed {MIN_PAIRED:.0%}): are they stamped on the same clock?")
+            raise ValueError(
+                f"only {r.matched} of {r.total} relations of {relations} pair with poses of "
+                f"{trajectory_path} (needed {MIN_PAIRED:.0%}): are they stamped on the same clock?"
+            )
         result["relations"] = {"file": str(relations), **r.summary()}
     if groundtruth is not None:
-        result.update(_evo_metrics(traj, _reference_trajectory(groundtruth), str(groundtruth), trajectory_path,
-                                   0.01 if max_dt is None else max_dt, align, rpe_delta, rpe_unit, all_pairs))
+        result.update(
+            _evo_metrics(
+                traj,
+                _reference_trajectory(groundtruth),
+                str(groundtruth),
+                trajectory_path,
+                0.01 if max_dt is None else max_dt,
+                align,
+                rpe_delta,
+                rpe_unit,
+                all_pairs,
+            )
+        )
     return result
 
 
@@ -523,18 +585,32 @@ def _evo_metrics(traj, ref, gt_name, traj_name, max_diff, align, delta, unit, al
     a = evo_ape(traj, ref, align=align, max_diff=max_diff)
     needed = MIN_PAIRED * min(len(traj), len(ref))
     if a.matched < needed:
-        raise ValueError(f"only {a.matched} poses of {traj_name} pair with {gt_name} within {max_diff} s "
-                         f"(needed {math.ceil(needed)}): is it the right reference, on the same clock?")
+        raise ValueError(
+            f"only {a.matched} poses of {traj_name} pair with {gt_name} within {max_diff} s "
+            f"(needed {math.ceil(needed)}): is it the right reference, on the same clock?"
+        )
     T = a.alignment
     p = evo_rpe(traj, ref, delta=delta, unit=units[unit], all_pairs=all_pairs, max_diff=max_diff)
     return {
-        "ate": {"file": gt_name, "definition": a.definition, "aligned": bool(align),
-                "alignment": [float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])],
-                "turned_over": bool(T[2, 2] < 0.0), "matched": a.matched, "poses": int(traj.shape[0]),
-                **stats_dict(a.stats, "m")},
-        "rpe": {"definition": p.definition, "delta": float(delta), "unit": "frames" if units[unit] == "f" else "m",
-                "all_pairs": bool(all_pairs), "pairs": p.pairs,
-                **stats_dict(p.translation, "m", "translation_"), **stats_dict(p.rotation, "deg", "rotation_")},
+        "ate": {
+            "file": gt_name,
+            "definition": a.definition,
+            "aligned": bool(align),
+            "alignment": [float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])],
+            "turned_over": bool(T[2, 2] < 0.0),
+            "matched": a.matched,
+            "poses": int(traj.shape[0]),
+            **stats_dict(a.stats, "m"),
+        },
+        "rpe": {
+            "definition": p.definition,
+            "delta": float(delta),
+            "unit": "frames" if units[unit] == "f" else "m",
+            "all_pairs": bool(all_pairs),
+            "pairs": p.pairs,
+            **stats_dict(p.translation, "m", "translation_"),
+            **stats_dict(p.rotation, "deg", "rotation_"),
+        },
     }
 
 

@@ -26,6 +26,7 @@ wrong place gives the wrong distance.
 >>> round(map_obstacle_distances(grid, (0.0, 0.0), {"A": (0.30, 0.0)})["A"], 3)
 0.3
 """
+
 from __future__ import annotations
 
 import math
@@ -98,8 +99,9 @@ def face_cells(grid, centre, sensor_position, window: float = 0.15, threshold: f
     return cells[order[first]]
 
 
-def map_obstacle_distances(grid, sensor_position, midpoints: Mapping[str, object], window: float = 0.15,
-                           threshold: float = 0.5) -> Dict[str, Optional[float]]:
+def map_obstacle_distances(
+    grid, sensor_position, midpoints: Mapping[str, object], window: float = 0.15, threshold: float = 0.5
+) -> Dict[str, Optional[float]]:
     """Each obstacle's distance from the sensor, measured on the map.
 
     Parameters

@@ -24,6 +24,7 @@ cells of it (Chebyshev distance; 0: the cell itself).
 >>> q.wall_fraction > 0.99, q.free_false_positive_fraction < 0.01
 (True, True)
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -80,8 +81,9 @@ def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def wall_quality(grid, world, poses: Sequence, *, max_range: float, beam_step: float = 0.005,
-                 tolerance: int = 1, margin: int = 2) -> WallQuality:
+def wall_quality(
+    grid, world, poses: Sequence, *, max_range: float, beam_step: float = 0.005, tolerance: int = 1, margin: int = 2
+) -> WallQuality:
     """Visible wall and free cells of ``world`` seen from the sensor ``poses`` ((N, 3) x m,
     y m, theta rad; e.g. the true sensor pose of every revolution) out to ``max_range`` (m),
     scored on ``grid`` (see the module docstring). Rays every ``beam_step`` rad."""

@@ -5,6 +5,7 @@ TypeError), a value of the right type but out of range or of the wrong shape rai
 :class:`ArgumentError` (a ValueError), a number that is not whole where a count is needed
 raises :class:`IntegerError` (both); all are :class:`lidarmap.Error`.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,8 +38,15 @@ def integer(value: Any, name: str, minimum: Optional[int] = None, maximum: Optio
     return v
 
 
-def real(value: Any, name: str, unit: str = "", *, minimum: Optional[float] = None,
-         maximum: Optional[float] = None, finite: bool = True) -> float:
+def real(
+    value: Any,
+    name: str,
+    unit: str = "",
+    *,
+    minimum: Optional[float] = None,
+    maximum: Optional[float] = None,
+    finite: bool = True,
+) -> float:
     """``value`` as a float: a real number (bool refused), finite unless ``finite=False``,
     within [minimum, maximum]."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -93,7 +101,9 @@ def as_points(value: Any, name: str, *, allow_empty: bool = True, check_finite: 
     arr = np.ascontiguousarray(arr, dtype=np.float64)
     if check_finite and not np.isfinite(arr).all():
         bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
-        raise ArgumentError(f"{name} has {bad} row(s) with NaN or inf; drop them first (e.g. points[np.isfinite(points).all(1)])")
+        raise ArgumentError(
+            f"{name} has {bad} row(s) with NaN or inf; drop them first (e.g. points[np.isfinite(points).all(1)])"
+        )
     return arr
 
 
@@ -112,7 +122,11 @@ def as_vector(value: Any, name: str, *, finite: bool = False) -> np.ndarray:
 
 def as_pose(value: Any, name: str) -> np.ndarray:
     """Return a pose (x m, y m, theta rad) as a float64 array of shape (3,)."""
-    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, np.ndarray) else value.astype(np.float64, copy=False)
+    arr = (
+        np.asarray(value, dtype=np.float64)
+        if not isinstance(value, np.ndarray)
+        else value.astype(np.float64, copy=False)
+    )
     if arr.shape != (3,):
         raise ArgumentError(f"{name} must be a pose (x, y, theta) of shape (3,), got shape {arr.shape}")
     if not np.isfinite(arr).all():
@@ -152,7 +166,9 @@ def as_covariance(value: Any, name: str, n: int = 3, *, semidefinite: bool = Fal
     elif arr.shape == (n,):
         arr = np.diag(arr)
     if arr.shape != (n, n):
-        raise ArgumentError(f"{name} must be a diagonal of length {n} or a matrix of shape ({n}, {n}), got shape {arr.shape}")
+        raise ArgumentError(
+            f"{name} must be a diagonal of length {n} or a matrix of shape ({n}, {n}), got shape {arr.shape}"
+        )
     if not np.isfinite(arr).all():
         raise ArgumentError(f"{name} must be finite (no NaN or inf)")
     if not np.allclose(arr, arr.T, rtol=1e-9, atol=0.0):

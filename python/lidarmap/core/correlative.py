@@ -15,6 +15,7 @@ a local window and a small fraction of a second for a lost robot's +-3 m, every 
 Use it to close loops after large drift, to relocalise a lost robot, or to align scans too
 sparse for ICP (40 returns), then refine with ICP if sub-cell accuracy is wanted.
 """
+
 from __future__ import annotations
 
 import math
@@ -107,8 +108,9 @@ class CorrelativeMatcher:
     branch-and-bound levels are built on the first match that needs them and kept.
     """
 
-    def __init__(self, points, resolution: float = 0.05, sigma: Optional[float] = None,
-                 margin: Optional[float] = None) -> None:
+    def __init__(
+        self, points, resolution: float = 0.05, sigma: Optional[float] = None, margin: Optional[float] = None
+    ) -> None:
         res = positive(resolution, "resolution", "m")
         sig = _DEFAULT_SIGMA * res if sigma is None else positive(sigma, "sigma", "m")
         mar = 3.0 * sig if margin is None else _non_negative(margin, "margin", "m")
@@ -116,8 +118,9 @@ class CorrelativeMatcher:
         self._grid = _core.CorrelationGrid.from_points(pts, res, sig, mar)
 
     @classmethod
-    def from_probability(cls, image, resolution: float, origin, *, sigma: Optional[float] = None,
-                         occupied: float = OCCUPIED_THRESH) -> "CorrelativeMatcher":
+    def from_probability(
+        cls, image, resolution: float, origin, *, sigma: Optional[float] = None, occupied: float = OCCUPIED_THRESH
+    ) -> "CorrelativeMatcher":
         """A matcher for a saved occupancy map.
 
         Parameters
@@ -142,8 +145,9 @@ class CorrelativeMatcher:
         if o.shape != (2,) or not np.isfinite(o).all():
             raise ValueError(f"origin must be a finite (x, y) in metres, got {origin!r}")
         img = np.asarray(image)
-        if img.dtype == object or not (np.issubdtype(img.dtype, np.floating) or np.issubdtype(img.dtype, np.integer)
-                                       or img.dtype == bool):
+        if img.dtype == object or not (
+            np.issubdtype(img.dtype, np.floating) or np.issubdtype(img.dtype, np.integer) or img.dtype == bool
+        ):
             raise TypeError(f"image must hold probabilities (real numbers), got dtype {img.dtype}")
         if img.ndim != 2 or img.size == 0:
             raise ValueError(f"image must be a non-empty 2-D array (rows = y, cols = x), got shape {img.shape}")
@@ -153,9 +157,18 @@ class CorrelativeMatcher:
         return self
 
     # ------------------------------------------------------------------ matching
-    def match(self, scan, centre, linear_window: float, angular_window: float, *,
-              angular_step: Optional[float] = None, min_score: float = 0.0, depth: Optional[int] = None,
-              exhaustive: bool = False) -> CorrelativeResult:
+    def match(
+        self,
+        scan,
+        centre,
+        linear_window: float,
+        angular_window: float,
+        *,
+        angular_step: Optional[float] = None,
+        min_score: float = 0.0,
+        depth: Optional[int] = None,
+        exhaustive: bool = False,
+    ) -> CorrelativeResult:
         """The best pose of ``scan`` among the candidates around ``centre``.
 
         Parameters
@@ -224,5 +237,7 @@ class CorrelativeMatcher:
 
     def __repr__(self) -> str:
         rows, cols = self.shape
-        return (f"CorrelativeMatcher({rows} x {cols} cells of {self.resolution:g} m, sigma {self.sigma:g} m, "
-                f"origin ({self.origin[0]:g}, {self.origin[1]:g}) m)")
+        return (
+            f"CorrelativeMatcher({rows} x {cols} cells of {self.resolution:g} m, sigma {self.sigma:g} m, "
+            f"origin ({self.origin[0]:g}, {self.origin[1]:g}) m)"
+        )

@@ -8,6 +8,7 @@ With ``dt = 1 s`` that is exactly the thesis's per-step Q; at other input rates 
 uncertainty grows at the same pace. Updates use the Joseph form and a linear solve;
 angle innovations are wrapped, so a gyro yaw in [0, 2 pi) is handled correctly.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -24,14 +25,18 @@ __all__ = ["EKF", "EkfParams", "motion_model", "motion_jacobian"]
 
 def motion_model(x, v: float, omega: float, dt: float) -> np.ndarray:
     """f(x, u, dt) of eq. 6: x + v dt cos(theta), y + v dt sin(theta), theta + omega dt."""
-    return np.asarray(_core.unicycle_motion(as_pose(x, "x"), real(v, "v", "m/s"), real(omega, "omega", "rad/s"),
-                                            real(dt, "dt", "s")))
+    return np.asarray(
+        _core.unicycle_motion(as_pose(x, "x"), real(v, "v", "m/s"), real(omega, "omega", "rad/s"), real(dt, "dt", "s"))
+    )
 
 
 def motion_jacobian(x, v: float, omega: float, dt: float) -> np.ndarray:
     """F = df/dx of eq. 29.1: [[1, 0, -v sin(theta) dt], [0, 1, v cos(theta) dt], [0, 0, 1]]."""
-    return np.asarray(_core.unicycle_jacobian(as_pose(x, "x"), real(v, "v", "m/s"), real(omega, "omega", "rad/s"),
-                                              real(dt, "dt", "s")))
+    return np.asarray(
+        _core.unicycle_jacobian(
+            as_pose(x, "x"), real(v, "v", "m/s"), real(omega, "omega", "rad/s"), real(dt, "dt", "s")
+        )
+    )
 
 
 @dataclass

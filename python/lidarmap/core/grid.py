@@ -20,6 +20,7 @@ extent. Every cell keeps its place in the world. Its :attr:`~OccupancyGrid.shape
 updated; :attr:`~OccupancyGrid.log_odds` and :meth:`~OccupancyGrid.probability` copy that box
 out densely (unknown cells 0 / 0.5), :meth:`~OccupancyGrid.log_odds_window` any part of it.
 """
+
 from __future__ import annotations
 
 import math
@@ -134,7 +135,9 @@ class OccupancyGrid:
             x0, y0 = self._g.origin_x, self._g.origin_y
             shift = np.round(c / resolution) * resolution
             rows, cols = self._g.rows, self._g.cols
-            self._g = _core.OccupancyGrid(int(rows), int(cols), resolution, float(x0 + shift[0]), float(y0 + shift[1]), *args)
+            self._g = _core.OccupancyGrid(
+                int(rows), int(cols), resolution, float(x0 + shift[0]), float(y0 + shift[1]), *args
+            )
         self._lock = threading.Lock()
 
     @staticmethod
@@ -150,12 +153,16 @@ class OccupancyGrid:
         )
 
     @classmethod
-    def _from_geometry(cls, rows: int, cols: int, resolution: float, origin: Tuple[float, float], **options) -> "OccupancyGrid":
+    def _from_geometry(
+        cls, rows: int, cols: int, resolution: float, origin: Tuple[float, float], **options
+    ) -> "OccupancyGrid":
         self = cls.__new__(cls)
         merged = dict(p_occ=0.6, p_free=0.4, clamp=10.0, growable=False, max_size=None)
         merged.update(options)
         args = cls._check_options(**merged)
-        self._g = _core.OccupancyGrid(int(rows), int(cols), float(resolution), float(origin[0]), float(origin[1]), *args)
+        self._g = _core.OccupancyGrid(
+            int(rows), int(cols), float(resolution), float(origin[0]), float(origin[1]), *args
+        )
         self._lock = threading.Lock()
         return self
 
@@ -171,7 +178,11 @@ class OccupancyGrid:
         """
         # NaN and inf are refused by C++ (which leaves the grid untouched): the NumPy checks
         # run only then, for their precise message.
-        p = pose if type(pose) is np.ndarray and pose.dtype == np.float64 and pose.shape == (3,) else as_pose(pose, "pose")
+        p = (
+            pose
+            if type(pose) is np.ndarray and pose.dtype == np.float64 and pose.shape == (3,)
+            else as_pose(pose, "pose")
+        )
         pts = as_points(points, "points", check_finite=False)
         try:
             with self._lock:
@@ -260,7 +271,9 @@ class OccupancyGrid:
                 raise TypeError(f"{n} must be an integer cell index, got {type(x).__name__}")
         rows, cols = self.shape
         if not (0 <= i0 and 0 <= j0 and i0 + v.shape[0] <= rows and j0 + v.shape[1] <= cols):
-            raise ValueError(f"values {v.shape} from cell ({i0}, {j0}) must lie inside the grid's {rows} x {cols} cells")
+            raise ValueError(
+                f"values {v.shape} from cell ({i0}, {j0}) must lie inside the grid's {rows} x {cols} cells"
+            )
         with self._lock:
             self._g.set_window(int(i0), int(j0), v)
 
@@ -347,8 +360,10 @@ class OccupancyGrid:
     def __repr__(self) -> str:
         rows, cols = self.shape
         x0, x1, y0, y1 = self.extent
-        return (f"OccupancyGrid({rows} x {cols} cells of {self.resolution} m, x in [{x0:g}, {x1:g}] m, "
-                f"y in [{y0:g}, {y1:g}] m{', growable' if self.growable else ''})")
+        return (
+            f"OccupancyGrid({rows} x {cols} cells of {self.resolution} m, x in [{x0:g}, {x1:g}] m, "
+            f"y in [{y0:g}, {y1:g}] m{', growable' if self.growable else ''})"
+        )
 
     # ------------------------------------------------------------------ files
     def save(self, path: PathLike) -> Path:
@@ -441,8 +456,9 @@ class OccupancyGrid:
         except (TypeError, ValueError, OverflowError) as exc:
             raise MapFileError(f"{yml}: bad value: {exc}") from None
         if len(origin) != 3 or origin[2] != 0.0 or not np.isfinite(origin).all():
-            raise MapFileError(f"{yml}: origin must be a finite [x, y, 0] (rotated maps are not supported), "
-                               f"got {meta['origin']}")
+            raise MapFileError(
+                f"{yml}: origin must be a finite [x, y, 0] (rotated maps are not supported), got {meta['origin']}"
+            )
         if not isinstance(meta["image"], str):
             raise MapFileError(f"{yml}: image must be a file name, got {meta['image']!r}")
         image = Path(meta["image"])
@@ -463,7 +479,7 @@ class OccupancyGrid:
         grid = cls._from_geometry(rows, cols, resolution, (origin[0], origin[1]), **options)
         step = max(1, _BLOCK_CELLS // cols)
         for i in range(0, rows, step):  # in blocks of rows: no float copy of the whole image
-            block = pixels[i:i + step].astype(np.float64)
+            block = pixels[i : i + step].astype(np.float64)
             occ = block / 255.0 if negate else (255.0 - block) / 255.0
             values = np.zeros(block.shape)
             values[occ > occupied_thresh] = grid.clamp

@@ -5,6 +5,7 @@ points into the *target*'s frame, so when the source is the newer scan the thesi
 accumulation ``T_acc = T_acc @ result.matrix`` (eq. 28) gives the newer scan's pose.
 ``fitness`` and ``rmse`` are defined as Open3D defines them.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -89,18 +90,27 @@ def _init_matrix(init) -> np.ndarray:
     return as_matrix(M, "init", (3, 3))
 
 
-def _options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale, trim_fraction,
-             coarse_stride) -> tuple:
+def _options(
+    max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale, trim_fraction, coarse_stride
+) -> tuple:
     """The alignment options checked, in the order the core takes them."""
     if not (
-        type(max_distance) is float and 0.0 < max_distance < math.inf
-        and type(kernel_scale) is float and 0.0 < kernel_scale < math.inf
-        and type(max_iterations) is int and 0 <= max_iterations <= INT32_MAX
-        and type(coarse_stride) is int and 0 <= coarse_stride <= INT32_MAX
-        and type(tolerance) is float and tolerance >= 0.0
-        and type(step_tolerance) is float and step_tolerance >= 0.0
-        and type(trim_fraction) is float and 0.0 < trim_fraction <= 1.0
-        and method in METHODS and kernel in KERNELS
+        type(max_distance) is float
+        and 0.0 < max_distance < math.inf
+        and type(kernel_scale) is float
+        and 0.0 < kernel_scale < math.inf
+        and type(max_iterations) is int
+        and 0 <= max_iterations <= INT32_MAX
+        and type(coarse_stride) is int
+        and 0 <= coarse_stride <= INT32_MAX
+        and type(tolerance) is float
+        and tolerance >= 0.0
+        and type(step_tolerance) is float
+        and step_tolerance >= 0.0
+        and type(trim_fraction) is float
+        and 0.0 < trim_fraction <= 1.0
+        and method in METHODS
+        and kernel in KERNELS
     ):  # anything but the plain types takes the checks that name the argument
         if method not in METHODS:
             raise ArgumentError(f"method must be one of {METHODS}, got {method!r}")
@@ -116,8 +126,17 @@ def _options(max_distance, max_iterations, tolerance, step_tolerance, method, ke
         if not (step_tolerance >= 0.0):
             raise ArgumentError(f"step_tolerance must be >= 0, got {step_tolerance}")
         coarse_stride = integer(coarse_stride, "coarse_stride", 0, INT32_MAX)
-    return (float(max_distance), int(max_iterations), float(tolerance), float(step_tolerance), method, kernel,
-            float(kernel_scale), float(trim_fraction), int(coarse_stride))
+    return (
+        float(max_distance),
+        int(max_iterations),
+        float(tolerance),
+        float(step_tolerance),
+        method,
+        kernel,
+        float(kernel_scale),
+        float(trim_fraction),
+        int(coarse_stride),
+    )
 
 
 class IcpMatcher:
@@ -198,10 +217,21 @@ def icp(
     """
     tgt = as_points(target, "target", check_finite=False)  # the core checks
     src = as_points(source, "source", check_finite=False)
-    opts = _options(max_distance, max_iterations, tolerance, step_tolerance, method, kernel, kernel_scale,
-                    trim_fraction, coarse_stride)
+    opts = _options(
+        max_distance,
+        max_iterations,
+        tolerance,
+        step_tolerance,
+        method,
+        kernel,
+        kernel_scale,
+        trim_fraction,
+        coarse_stride,
+    )
     return IcpResult._from_core(_core.IcpMatcher(tgt, _NORMAL_NEIGHBORS).align(src, _init_matrix(init), *opts))
 
 
 # The alignment options' defaults, written once in icp()'s signature; IcpMatcher.align uses them.
-_DEFAULTS = {k: p.default for k, p in inspect.signature(icp).parameters.items() if p.kind is p.KEYWORD_ONLY and k != "init"}
+_DEFAULTS = {
+    k: p.default for k, p in inspect.signature(icp).parameters.items() if p.kind is p.KEYWORD_ONLY and k != "init"
+}

@@ -21,6 +21,7 @@ against loop closures of 2 mm sigma, ``k = 10`` rejects closures that are 2 m of
 at the solution without them, while DCS with ``k = 1`` barely moves. After optimising, the
 edges with a large ``edge_chi2`` are the rejected ones.
 """
+
 from __future__ import annotations
 
 import numbers
@@ -196,7 +197,9 @@ class PoseGraph:
             raise ValueError(f"i, j and z must have the same length, got {len(ii)}, {len(jj)} and {len(zz)}")
         same = ii == jj
         if same.any():
-            raise ArgumentError(f"i and j must be different nodes, got {ii[same][0]} twice at row {int(np.argmax(same))}")
+            raise ArgumentError(
+                f"i and j must be different nodes, got {ii[same][0]} twice at row {int(np.argmax(same))}"
+            )
         info = _informations(information, "information", len(ii))
         k, s = _kernel(kernel, kernel_scale)
         first = int(self._g.add_edges(ii, jj, zz, info, k, s))
@@ -207,7 +210,9 @@ class PoseGraph:
         """Sum of ``e^T information e`` over the edges at the current poses (no kernel)."""
         return float(self._g.chi2())
 
-    def optimize(self, max_iterations: int = 20, tolerance: float = 1e-9, lambda_initial: float = 1e-7) -> PoseGraphResult:
+    def optimize(
+        self, max_iterations: int = 20, tolerance: float = 1e-9, lambda_initial: float = 1e-7
+    ) -> PoseGraphResult:
         """Levenberg-Marquardt over the free nodes; the poses are updated in place.
 
         max_iterations : linearisations at most (>= 0).

@@ -2,6 +2,7 @@
 
 Thesis eq. 2/3: a point p_R in the robot frame maps to p_I = R(theta) p_R + t.
 """
+
 from __future__ import annotations
 
 import math
@@ -9,6 +10,7 @@ import math
 import numpy as np
 
 from .. import _core
+
 # The unvalidated forms under the names the mapper and the loop closure import (they call
 # them many times per scan on poses they made themselves); the formulas live in _poses.
 from ._poses import between as _between
@@ -68,7 +70,9 @@ def transform_points(pose_or_matrix, points) -> np.ndarray:
     return _core.transform_points(T, as_points(points, "points"))
 
 
-def polar_to_cartesian(ranges, angles, *, min_range: float = 0.0, max_range: float = np.inf, return_index: bool = False):
+def polar_to_cartesian(
+    ranges, angles, *, min_range: float = 0.0, max_range: float = np.inf, return_index: bool = False
+):
     """Polar readings to sensor-frame points (eq. 26): x = r cos(phi), y = r sin(phi).
 
     Parameters
@@ -95,4 +99,3 @@ def voxel_downsample(points, size: float) -> np.ndarray:
     if not (s > 0.0) or not np.isfinite(s):
         raise ValueError(f"size must be a positive, finite voxel side (m), got {size}")
     return _core.voxel_downsample(as_points(points, "points"), s)
-

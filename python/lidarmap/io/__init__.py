@@ -14,6 +14,7 @@ Files are streamed within reading limits (``ReadLimits``: line length, lidarmap 
 total decompressed size); ``with read_limits(max_total_bytes=...):`` raises them for a
 genuine larger file. Only regular files are read (a directory or FIFO raises OSError).
 """
+
 from __future__ import annotations
 
 from ._dispatch import FORMATS, LogFormat, detect_format, read_log

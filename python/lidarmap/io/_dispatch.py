@@ -1,4 +1,5 @@
 """``read_log``: one entry point for every log format, chosen by name or detected from content."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -32,20 +33,30 @@ def _read_lidarmap(path, **options) -> LaserLog:
     # lidarmap's own logs hold time-stamped sample streams, not scans: they read into a
     # Recording (lidarmap.log.read_log), and lidarmap.pipeline.replay takes either.
     raise LogFormatError(
-        path, None, "a lidarmap log holds sample streams, not scans: read it with lidarmap.log.read_log, "
-        "or map it with lidarmap.pipeline.replay / `lidarmap replay`"
+        path,
+        None,
+        "a lidarmap log holds sample streams, not scans: read it with lidarmap.log.read_log, "
+        "or map it with lidarmap.pipeline.replay / `lidarmap replay`",
     )
 
 
 FORMATS: dict[str, LogFormat] = {
-    "carmen": LogFormat("carmen", "CARMEN log: FLASER / ROBOTLASER1 scans and ODOM odometry (Freiburg, Radish)",
-                        (".clf", ".log"), read_carmen),
-    "breezyslam": LogFormat("breezyslam", "BreezySLAM/CoreSLAM .dat: URG-04LX scans (mm) with wheel ticks",
-                            (".dat",), read_breezyslam),
-    "x4": LogFormat("x4", "YDLIDAR X4 dataset: comma-separated pose change and 360-degree ranges",
-                    (".dat",), read_x4),
-    "lidarmap": LogFormat("lidarmap", "lidarmap's own log (lidarmap.log): sample streams, read by lidarmap.log",
-                          (".lmlog", ".lmlog.gz"), _read_lidarmap),
+    "carmen": LogFormat(
+        "carmen",
+        "CARMEN log: FLASER / ROBOTLASER1 scans and ODOM odometry (Freiburg, Radish)",
+        (".clf", ".log"),
+        read_carmen,
+    ),
+    "breezyslam": LogFormat(
+        "breezyslam", "BreezySLAM/CoreSLAM .dat: URG-04LX scans (mm) with wheel ticks", (".dat",), read_breezyslam
+    ),
+    "x4": LogFormat("x4", "YDLIDAR X4 dataset: comma-separated pose change and 360-degree ranges", (".dat",), read_x4),
+    "lidarmap": LogFormat(
+        "lidarmap",
+        "lidarmap's own log (lidarmap.log): sample streams, read by lidarmap.log",
+        (".lmlog", ".lmlog.gz"),
+        _read_lidarmap,
+    ),
 }
 
 _CARMEN_MESSAGE = re.compile(r"^[A-Z][A-Z0-9_]*$")
@@ -84,9 +95,13 @@ def detect_format(path) -> str:
     """
     name = _sniff(path)
     if name is None:
-        raise LogFormatError(path, None, "could not detect the log format (empty, or none of "
-                                         f"{', '.join(FORMATS)}); name the format "
-                                         "(--format on the command line, format= in Python)")
+        raise LogFormatError(
+            path,
+            None,
+            "could not detect the log format (empty, or none of "
+            f"{', '.join(FORMATS)}); name the format "
+            "(--format on the command line, format= in Python)",
+        )
     return name
 
 

@@ -1,4 +1,5 @@
 """The in-memory laser log every reader returns and the mapper consumes (SI units throughout)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -122,8 +123,10 @@ class LaserLog:
             raise ValueError("times must be finite")
         n = self.times.size
         if len(self.ranges) != n or len(self.angles) != n:
-            raise ValueError(f"need one ranges and one angles array per scan: {n} times, "
-                             f"{len(self.ranges)} ranges, {len(self.angles)} angles")
+            raise ValueError(
+                f"need one ranges and one angles array per scan: {n} times, "
+                f"{len(self.ranges)} ranges, {len(self.angles)} angles"
+            )
         self.ranges = [np.asarray(r, dtype=np.float64) for r in self.ranges]
         for i, (r, a) in enumerate(zip(self.ranges, self.angles)):
             if r.ndim != 1 or r.shape != np.shape(a):
@@ -195,9 +198,11 @@ class LaserLog:
     def __repr__(self) -> str:
         counts = self.beam_counts
         beams = f"{counts[0]} beams" if (counts == counts[0]).all() else f"{counts.min()}-{counts.max()} beams"
-        return (f"LaserLog({self.format}, {len(self)} scans, {beams}, "
-                f"t={self.times[0]:.3f}..{self.times[-1]:.3f} s, odometry={self.odometry is not None}, "
-                f"reference={self.reference_poses is not None}, source={self.source!r})")
+        return (
+            f"LaserLog({self.format}, {len(self)} scans, {beams}, "
+            f"t={self.times[0]:.3f}..{self.times[-1]:.3f} s, odometry={self.odometry is not None}, "
+            f"reference={self.reference_poses is not None}, source={self.source!r})"
+        )
 
 
 def _trajectory(times: np.ndarray, poses: np.ndarray | None, what: str, source: str) -> np.ndarray:

@@ -17,6 +17,7 @@ or on the command line (``lidarmap replay --max-log-bytes 16G``).
 Only regular files are read: a directory, a FIFO or a device raises OSError at once (a
 FIFO would otherwise block the reader until something writes to it).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -79,13 +80,14 @@ def current_limits(limits: Optional[ReadLimits] = None) -> ReadLimits:
 def read_limits(**changes: int) -> Iterator[ReadLimits]:
     """Change the reading limits for the code inside ``with`` (this thread or task only)::
 
-        with lidarmap.io.read_limits(max_total_bytes=32 << 30):
-            log = lidarmap.io.read_log("huge.clf.gz")
+    with lidarmap.io.read_limits(max_total_bytes=32 << 30):
+        log = lidarmap.io.read_log("huge.clf.gz")
     """
     unknown = set(changes) - {f.name for f in dataclasses.fields(ReadLimits)}
     if unknown:
-        raise ArgumentError(f"unknown reading limit(s) {sorted(unknown)}; known: "
-                            f"{[f.name for f in dataclasses.fields(ReadLimits)]}")
+        raise ArgumentError(
+            f"unknown reading limit(s) {sorted(unknown)}; known: {[f.name for f in dataclasses.fields(ReadLimits)]}"
+        )
     token = _LIMITS.set(dataclasses.replace(_LIMITS.get(), **changes))
     try:
         yield _LIMITS.get()
@@ -136,8 +138,9 @@ class ByteSource:
     ends the data and keeps the message in ``corrupt``.
     """
 
-    def __init__(self, path, limits: Optional[ReadLimits] = None, *, what: str = "log file",
-                 tolerate_corrupt: bool = False):
+    def __init__(
+        self, path, limits: Optional[ReadLimits] = None, *, what: str = "log file", tolerate_corrupt: bool = False
+    ):
         self.path = Path(os.fspath(path))
         self.limits = current_limits(limits)
         self._fh = open_regular(self.path, what)
@@ -165,10 +168,12 @@ class ByteSource:
     def _deliver(self, data: bytes) -> bytes:
         if self.total + len(data) > self.limits.max_total_bytes:
             raise LogLimitError(
-                self.path, None,
+                self.path,
+                None,
                 f"holds more than {self.limits.max_total_bytes} bytes{' once decompressed' if self.gzip else ''} "
                 f"(the limit max_total_bytes): a damaged or hostile file, or raise the limit if it is genuine "
-                f"(lidarmap.io.read_limits(max_total_bytes=...), or --max-log-bytes on the command line)")
+                f"(lidarmap.io.read_limits(max_total_bytes=...), or --max-log-bytes on the command line)",
+            )
         self.total += len(data)
         return data
 
@@ -245,10 +250,13 @@ def iter_lines(path, limits: Optional[ReadLimits] = None, what: str = "log file"
             ended = raw.endswith(b"\n")
             body = raw.rstrip(b"\r\n") if ended else raw
             if len(body) > cap:
-                raise LogLimitError(src.path, lineno + 1,
-                                    f"line longer than {cap} bytes (the limit max_line_bytes): a damaged file, or "
-                                    "raise the limit if it is genuine (lidarmap.io.read_limits(max_line_bytes=...), "
-                                    "or --max-line-bytes on the command line)")
+                raise LogLimitError(
+                    src.path,
+                    lineno + 1,
+                    f"line longer than {cap} bytes (the limit max_line_bytes): a damaged file, or "
+                    "raise the limit if it is genuine (lidarmap.io.read_limits(max_line_bytes=...), "
+                    "or --max-line-bytes on the command line)",
+                )
             if not ended and src.truncated:
                 break  # a partial last line of a cut gzip stream: reported below
             lineno += 1

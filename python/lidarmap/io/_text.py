@@ -1,4 +1,5 @@
 """Line-oriented reading of text logs, plain or gzip-compressed, with errors that name file and line."""
+
 from __future__ import annotations
 
 import os
@@ -10,8 +11,17 @@ import numpy as np
 from ..errors import LogFormatError
 from ._stream import ReadLimits, iter_lines, open_regular
 
-__all__ = ["LogFormatError", "MAX_ABS_COORDINATE", "MAX_ABS_TIME", "check_coordinates", "check_stamp", "is_gzip",
-           "numbers", "read_lines", "readings"]
+__all__ = [
+    "LogFormatError",
+    "MAX_ABS_COORDINATE",
+    "MAX_ABS_TIME",
+    "check_coordinates",
+    "check_stamp",
+    "is_gzip",
+    "numbers",
+    "read_lines",
+    "readings",
+]
 
 MAX_ABS_TIME = 1e12  # s: beyond +-31,700 years a stamp is no time on any clock
 MAX_ABS_COORDINATE = 1e9  # m (and rad): no pose of a robot is farther out

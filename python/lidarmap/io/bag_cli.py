@@ -1,8 +1,9 @@
 """The command line's ROS bag parts: ``replay``'s topic options and ``export-bag``.
 
-    lidarmap export-bag OUT [--scenario NAME | --log FILE.lmlog] [--seed N] [--preset P] [--config FILE]
-                        [--storage sqlite3|mcap] [--inputs-only]
+lidarmap export-bag OUT [--scenario NAME | --log FILE.lmlog] [--seed N] [--preset P] [--config FILE]
+                    [--storage sqlite3|mcap] [--inputs-only]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,10 +16,15 @@ def add_topic_options(p: argparse.ArgumentParser) -> None:
     """``replay``'s options for a ROS bag (each found automatically when the bag has one)."""
     g = p.add_argument_group("ROS bags (extra 'ros')")
     g.add_argument("--scan-topic", help="sensor_msgs/LaserScan topic (default: the only one)")
-    g.add_argument("--odom-topic", help="nav_msgs/Odometry topic, or /tf for the odom -> base transforms "
-                                        "(default: the only Odometry topic, else /tf)")
+    g.add_argument(
+        "--odom-topic",
+        help="nav_msgs/Odometry topic, or /tf for the odom -> base transforms "
+        "(default: the only Odometry topic, else /tf)",
+    )
     g.add_argument("--imu-topic", help="sensor_msgs/Imu topic (default: the only one)")
-    g.add_argument("--groundtruth-topic", help="Odometry or PoseStamped ground truth (default: /ground_truth if present)")
+    g.add_argument(
+        "--groundtruth-topic", help="Odometry or PoseStamped ground truth (default: /ground_truth if present)"
+    )
     g.add_argument("--base-frame", help="the robot's frame (default: the root of the laser's /tf_static chain)")
     g.add_argument("--odom-frame", help="the odometry's frame in /tf (default: any parent of the base)")
 
@@ -55,8 +61,10 @@ def cmd_export_bag(args) -> int:
         feed_recording(mapper, rec, progress=True)
         mapper.close_loops()
     out = export_bag(args.out, rec, mapper=mapper, config=config, storage=args.storage)
-    print(f"wrote the ROS 2 bag {out} ({args.storage}) in {time.perf_counter() - t0:.1f} s: "
-          + ("inputs only" if mapper is None else f"{len(mapper.corrected)} corrected poses and the map"))
+    print(
+        f"wrote the ROS 2 bag {out} ({args.storage}) in {time.perf_counter() - t0:.1f} s: "
+        + ("inputs only" if mapper is None else f"{len(mapper.corrected)} corrected poses and the map")
+    )
     return 0
 
 
@@ -69,6 +77,8 @@ def add_export_bag_command(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="simulation seed (default: %(default)s)")
     p.add_argument("--preset", default="default", choices=["default", "thesis"], help="configuration preset")
     p.add_argument("--config", help="a YAML configuration file (overrides --preset)")
-    p.add_argument("--storage", default="sqlite3", choices=["sqlite3", "mcap"], help="bag storage (default: %(default)s)")
+    p.add_argument(
+        "--storage", default="sqlite3", choices=["sqlite3", "mcap"], help="bag storage (default: %(default)s)"
+    )
     p.add_argument("--inputs-only", action="store_true", help="the sensor topics only: no mapping, no poses or map")
     p.set_defaults(func=cmd_export_bag)

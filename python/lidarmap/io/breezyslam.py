@@ -30,6 +30,7 @@ The laser sits 145 mm ahead of the wheel axle (BreezySLAM's ``MinesLaser`` offse
 ``sensor.mount``. BreezySLAM also ignores 70 beams at each end of the scan (its detection
 margin); they are kept here and the margin is reported in ``metadata``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -47,8 +48,14 @@ _URG_ERROR_BELOW_MM = 20  # URG-04LX: readings 0..19 are error codes, not distan
 _RANGE_START = 24
 
 
-def wheel_odometry(left_ticks, right_ticks, *, wheel_radius: float = 0.077, half_axle: float = 0.165,
-                   ticks_per_revolution: float = 2000.0) -> np.ndarray:
+def wheel_odometry(
+    left_ticks,
+    right_ticks,
+    *,
+    wheel_radius: float = 0.077,
+    half_axle: float = 0.165,
+    ticks_per_revolution: float = 2000.0,
+) -> np.ndarray:
     """Poses (N, 3) (x m, y m, theta rad) from cumulative wheel ticks (N,) of a differential drive.
 
     wheel_radius and half_axle in m; the first pose is (0, 0, 0). See the module docstring.
@@ -59,8 +66,10 @@ def wheel_odometry(left_ticks, right_ticks, *, wheel_radius: float = 0.077, half
     left = np.asarray(left_ticks, dtype=np.float64)
     right = np.asarray(right_ticks, dtype=np.float64)
     if left.ndim != 1 or left.shape != right.shape or left.size == 0:
-        raise ValueError(f"left_ticks and right_ticks must be non-empty 1-D arrays of equal length, "
-                         f"got shapes {left.shape} and {right.shape}")
+        raise ValueError(
+            f"left_ticks and right_ticks must be non-empty 1-D arrays of equal length, "
+            f"got shapes {left.shape} and {right.shape}"
+        )
     phi_l = 2.0 * np.pi * np.diff(left) / tpr
     phi_r = 2.0 * np.pi * np.diff(right) / tpr
     d = r * (phi_l + phi_r) / 2.0
@@ -68,9 +77,16 @@ def wheel_odometry(left_ticks, right_ticks, *, wheel_radius: float = 0.077, half
     return _poses.chain(np.zeros(3), np.column_stack([d, np.zeros_like(d), dtheta]))
 
 
-def read_breezyslam(path, *, scan_size: int = 682, fov_deg: float = 240.0, wheel_radius: float = 0.077,
-                    half_axle: float = 0.165, ticks_per_revolution: float = 2000.0,
-                    sensor_offset: float = 0.145) -> LaserLog:
+def read_breezyslam(
+    path,
+    *,
+    scan_size: int = 682,
+    fov_deg: float = 240.0,
+    wheel_radius: float = 0.077,
+    half_axle: float = 0.165,
+    ticks_per_revolution: float = 2000.0,
+    sensor_offset: float = 0.145,
+) -> LaserLog:
     """Read a BreezySLAM ``.dat`` log (gzip or not) into a LaserLog (m, rad, s).
 
     Parameters
@@ -98,8 +114,12 @@ def read_breezyslam(path, *, scan_size: int = 682, fov_deg: float = 240.0, wheel
         if not toks:
             continue
         if len(toks) != expected:
-            raise LogFormatError(path, lineno, f"a scan line needs {expected} tokens (timestamp, ..., wheel ticks "
-                                               f"at 2 and 3, {n} ranges from token 24, one spare), got {len(toks)}")
+            raise LogFormatError(
+                path,
+                lineno,
+                f"a scan line needs {expected} tokens (timestamp, ..., wheel ticks "
+                f"at 2 and 3, {n} ranges from token 24, one spare), got {len(toks)}",
+            )
         numbers(toks, path, lineno, "BreezySLAM scan")  # every token numeric; the used ones whole numbers:
         used = [0, 2, 3, *range(_RANGE_START, _RANGE_START + n)]
         bad = next((k for k in used if not toks[k].lstrip("+-").isdigit()), None)
@@ -119,16 +139,25 @@ def read_breezyslam(path, *, scan_size: int = 682, fov_deg: float = 240.0, wheel
     mm = np.array(rows, dtype=np.float64)
     ranges = np.where(mm < _URG_ERROR_BELOW_MM, 0.0, mm / 1000.0)
     ticks = np.array(ticks, dtype=np.float64)
-    odometry = wheel_odometry(ticks[:, 0], ticks[:, 1], wheel_radius=wheel_radius, half_axle=half_axle,
-                              ticks_per_revolution=ticks_per_revolution)
+    odometry = wheel_odometry(
+        ticks[:, 0],
+        ticks[:, 1],
+        wheel_radius=wheel_radius,
+        half_axle=half_axle,
+        ticks_per_revolution=ticks_per_revolution,
+    )
     angles = -fov / 2.0 + fov * np.arange(n) / (n - 1)
     sensor = SensorInfo(
-        name="Hokuyo URG-04LX", fov=float(fov), min_range=0.02, max_range=5.6,
+        name="Hokuyo URG-04LX",
+        fov=float(fov),
+        min_range=0.02,
+        max_range=5.6,
         angle_convention=f"-{np.degrees(fov) / 2:g} deg + i * {np.degrees(fov):g} deg / {n - 1}, counter-clockwise",
         mount=(float(sensor_offset), 0.0, 0.0),
     )
     metadata = {
-        "wheel_radius_m": float(wheel_radius), "half_axle_m": float(half_axle),
+        "wheel_radius_m": float(wheel_radius),
+        "half_axle_m": float(half_axle),
         "ticks_per_revolution": float(ticks_per_revolution),
         "wheel_ticks": ticks,
         "error_code_readings": int(np.count_nonzero((mm > 0) & (mm < _URG_ERROR_BELOW_MM))),
@@ -136,6 +165,14 @@ def read_breezyslam(path, *, scan_size: int = 682, fov_deg: float = 240.0, wheel
         "breezyslam_detection_margin_beams": 70,
     }
     return LaserLog.from_matrix(
-        np.array(stamps, dtype=np.float64) * 1e-6, ranges, angles, odometry=odometry, reference_poses=None,
-        odometry_stream=None, sensor=sensor, source=str(Path(path)), format="breezyslam", metadata=metadata,
+        np.array(stamps, dtype=np.float64) * 1e-6,
+        ranges,
+        angles,
+        odometry=odometry,
+        reference_poses=None,
+        odometry_stream=None,
+        sensor=sensor,
+        source=str(Path(path)),
+        format="breezyslam",
+        metadata=metadata,
     )

@@ -47,6 +47,7 @@ is none), o_{k+1} = o_k * inv(pose_k) * (last ODOM pose before scan k+1); the
 ``odometry_stream`` keeps the ODOM lines as written. In other logs ``odometry`` is the
 FLASER odom triplet and ``reference_poses`` is None.
 """
+
 from __future__ import annotations
 
 import re
@@ -119,14 +120,15 @@ def _parse(path) -> _Parsed:
                 raise LogFormatError(path, lineno, f"FLASER without a beam count; expected {_FLASER_LAYOUT}")
             n = _beam_count(toks[1], path, lineno, kind)
             if len(toks) != n + 11:
-                raise LogFormatError(path, lineno, f"FLASER with n={n} beams needs {n + 11} tokens "
-                                                   f"({_FLASER_LAYOUT}), got {len(toks)}")
+                raise LogFormatError(
+                    path, lineno, f"FLASER with n={n} beams needs {n + 11} tokens ({_FLASER_LAYOUT}), got {len(toks)}"
+                )
             # ranges (a non-finite reading is a no-return), the two pose triplets and the
             # ipc_timestamp (the hostname is not a number)
-            r, bad = readings(toks[2:n + 2], path, lineno, "FLASER")
+            r, bad = readings(toks[2 : n + 2], path, lineno, "FLASER")
             out.invalid_readings += bad
             ranges = _check_ranges(r, path, lineno, kind)
-            v = numbers(toks[n + 2:n + 8] + [toks[n + 8]], path, lineno, "FLASER", first=n + 1)
+            v = numbers(toks[n + 2 : n + 8] + [toks[n + 8]], path, lineno, "FLASER", first=n + 1)
             check_coordinates(v[:6], path, lineno, "FLASER")
             check_stamp(float(v[6]), path, lineno, "FLASER")
             out.flaser.append((lineno, ranges, v[:6], float(v[6]), len(out.odom)))
@@ -156,20 +158,27 @@ def _parse_robotlaser(toks: list[str], path, lineno: int, out: _Parsed):
     try:
         m = int(toks[9 + n])
     except ValueError:
-        raise LogFormatError(path, lineno, f"ROBOTLASER1: remission count {toks[9 + n]!r} is not a whole number") from None
+        raise LogFormatError(
+            path, lineno, f"ROBOTLASER1: remission count {toks[9 + n]!r} is not a whole number"
+        ) from None
     expected = n + max(m, 0) + 24
     if m < 0 or len(toks) != expected:
-        raise LogFormatError(path, lineno, f"ROBOTLASER1 with {n} beams and {m} remissions needs {expected} tokens, got {len(toks)}")
+        raise LogFormatError(
+            path, lineno, f"ROBOTLASER1 with {n} beams and {m} remissions needs {expected} tokens, got {len(toks)}"
+        )
     head = numbers(toks[2:8], path, lineno, kind)  # start, fov, resolution, max range, accuracy, remission mode
-    r, bad = readings(toks[9:9 + n], path, lineno, kind)
+    r, bad = readings(toks[9 : 9 + n], path, lineno, kind)
     out.invalid_readings += bad
     ranges = _check_ranges(r, path, lineno, kind)
-    tail = numbers(toks[10 + n + m:10 + n + m + 6] + [toks[-3]], path, lineno, kind)
+    tail = numbers(toks[10 + n + m : 10 + n + m + 6] + [toks[-3]], path, lineno, kind)
     check_coordinates(tail[:6], path, lineno, kind)
     check_stamp(float(tail[6]), path, lineno, kind)
     if not (0.0 < head[2] < 1e3 and 0.0 < head[3] and abs(head[0]) < 1e3):
-        raise LogFormatError(path, lineno, f"{kind}: start angle {head[0]!r}, resolution {head[2]!r} rad or "
-                                           f"maximum range {head[3]!r} m out of range")
+        raise LogFormatError(
+            path,
+            lineno,
+            f"{kind}: start angle {head[0]!r}, resolution {head[2]!r} rad or maximum range {head[3]!r} m out of range",
+        )
     laser, robot = tail[0:3], tail[3:6]
     # pose of the laser in the robot frame, then the geometry of the scan
     mount = tuple(float(v) for v in _poses.between(robot, laser))
@@ -205,12 +214,14 @@ def _corrected_raw_odometry(poses: np.ndarray, odom_xyz: np.ndarray, odom_before
 def _warn_time_order(times: np.ndarray, lines: list[int], path) -> None:
     back = np.nonzero(np.diff(times) <= 0)[0]
     if back.size:
-        warnings.warn(f"{path}: {back.size} scan timestamp(s) do not increase (first at line {lines[back[0] + 1]})",
-                      stacklevel=3)
+        warnings.warn(
+            f"{path}: {back.size} scan timestamp(s) do not increase (first at line {lines[back[0] + 1]})", stacklevel=3
+        )
 
 
-def read_carmen(path, *, beam_angles="auto", max_range: float | None = None, laser: str = "auto",
-                corrected: bool | None = None) -> LaserLog:
+def read_carmen(
+    path, *, beam_angles="auto", max_range: float | None = None, laser: str = "auto", corrected: bool | None = None
+) -> LaserLog:
     """Read a CARMEN log into a LaserLog (m, rad, s).
 
     Parameters
@@ -255,8 +266,11 @@ def read_carmen(path, *, beam_angles="auto", max_range: float | None = None, las
         pose6 = np.array([r[2] for r in records])
         if corrected:
             reference = pose6[:, 0:3]
-            odometry = (_corrected_raw_odometry(reference, odom_stream[:, 1:4], np.array([r[4] for r in records]))
-                        if odom_stream is not None else None)
+            odometry = (
+                _corrected_raw_odometry(reference, odom_stream[:, 1:4], np.array([r[4] for r in records]))
+                if odom_stream is not None
+                else None
+            )
         else:
             reference, odometry = None, pose6[:, 3:6]
         mount = (0.0, 0.0, 0.0)
@@ -276,16 +290,22 @@ def read_carmen(path, *, beam_angles="auto", max_range: float | None = None, las
         start, res, threshold, fov = records[0][4][0]
         threshold = threshold if max_range is None else float(max_range)
         code_found = True
-        convention = (f"from each ROBOTLASER1 line: start {np.degrees(start):.2f} deg, "
-                      f"step {np.degrees(res):.4f} deg" + (" (varies)" if len(geometries) > 1 else ""))
+        convention = (
+            f"from each ROBOTLASER1 line: start {np.degrees(start):.2f} deg, "
+            f"step {np.degrees(res):.4f} deg" + (" (varies)" if len(geometries) > 1 else "")
+        )
         reference, odometry = None, np.array([r[2] for r in records])
         mount = records[0][4][1]
         name = "laser scanner (CARMEN ROBOTLASER1)"
 
     _warn_time_order(times, lines, path)
     sensor = SensorInfo(
-        name=name, fov=float(fov), min_range=0.0, max_range=float(threshold),
-        angle_convention=convention, mount=mount,
+        name=name,
+        fov=float(fov),
+        min_range=0.0,
+        max_range=float(threshold),
+        angle_convention=convention,
+        mount=mount,
     )
     flagged = int(sum(np.count_nonzero(r == 0.0) for r in ranges))
     metadata = {
@@ -298,8 +318,16 @@ def read_carmen(path, *, beam_angles="auto", max_range: float | None = None, las
         "first_line": lines[0],
     }
     return LaserLog(
-        times=times, ranges=ranges, angles=angles, odometry=odometry, reference_poses=reference,
-        odometry_stream=odom_stream, sensor=sensor, source=str(Path(path)), format="carmen", metadata=metadata,
+        times=times,
+        ranges=ranges,
+        angles=angles,
+        odometry=odometry,
+        reference_poses=reference,
+        odometry_stream=odom_stream,
+        sensor=sensor,
+        source=str(Path(path)),
+        format="carmen",
+        metadata=metadata,
     )
 
 

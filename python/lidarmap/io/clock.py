@@ -11,6 +11,7 @@ order and the sensor's period instead -- the scan order and the sensor rate stil
 >>> clock.source, clock.times.tolist()
 ('order', [0.0, 0.1, 0.2, 0.30000000000000004])
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -30,6 +30,7 @@ discrete choices some seconds into a long run (the office run's mappings part 10
 (``/lidarmap/scan_samples``); :func:`lidarmap.io.rosbag.read_rosbag` takes them when they
 match the scans, and ``lidarmap replay BAG`` then maps the bag as the native recording.
 """
+
 from __future__ import annotations
 
 import math
@@ -50,9 +51,12 @@ class _Msgs:
 
     def __init__(self, typestore):
         self.ts = typestore
-        self.T = {name.split("/")[-1]: cls for name, cls in typestore.types.items()
-                  if name.split("/")[0] in ("std_msgs", "builtin_interfaces", "geometry_msgs", "sensor_msgs",
-                                            "nav_msgs", "tf2_msgs")}
+        self.T = {
+            name.split("/")[-1]: cls
+            for name, cls in typestore.types.items()
+            if name.split("/")[0]
+            in ("std_msgs", "builtin_interfaces", "geometry_msgs", "sensor_msgs", "nav_msgs", "tf2_msgs")
+        }
 
     def stamp(self, t: float):
         ns = int(round(t * 1e9))
@@ -63,22 +67,34 @@ class _Msgs:
 
     def pose(self, x, y, th):
         T = self.T
-        return T["Pose"](position=T["Point"](x=float(x), y=float(y), z=0.0),
-                         orientation=T["Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2.0), w=math.cos(th / 2.0)))
+        return T["Pose"](
+            position=T["Point"](x=float(x), y=float(y), z=0.0),
+            orientation=T["Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2.0), w=math.cos(th / 2.0)),
+        )
 
     def transform(self, t, parent, child, x, y, th):
         T = self.T
-        return T["TransformStamped"](header=self.header(t, parent), child_frame_id=child, transform=T["Transform"](
-            translation=T["Vector3"](x=float(x), y=float(y), z=0.0),
-            rotation=T["Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2.0), w=math.cos(th / 2.0))))
+        return T["TransformStamped"](
+            header=self.header(t, parent),
+            child_frame_id=child,
+            transform=T["Transform"](
+                translation=T["Vector3"](x=float(x), y=float(y), z=0.0),
+                rotation=T["Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2.0), w=math.cos(th / 2.0)),
+            ),
+        )
 
     def odometry(self, t, frame, child, pose, v=0.0, w=0.0):
         T = self.T
         cov = np.zeros(36)
-        twist = T["Twist"](linear=T["Vector3"](x=float(v), y=0.0, z=0.0), angular=T["Vector3"](x=0.0, y=0.0, z=float(w)))
-        return T["Odometry"](header=self.header(t, frame), child_frame_id=child,
-                             pose=T["PoseWithCovariance"](pose=self.pose(*pose), covariance=cov),
-                             twist=T["TwistWithCovariance"](twist=twist, covariance=cov))
+        twist = T["Twist"](
+            linear=T["Vector3"](x=float(v), y=0.0, z=0.0), angular=T["Vector3"](x=0.0, y=0.0, z=float(w))
+        )
+        return T["Odometry"](
+            header=self.header(t, frame),
+            child_frame_id=child,
+            pose=T["PoseWithCovariance"](pose=self.pose(*pose), covariance=cov),
+            twist=T["TwistWithCovariance"](twist=twist, covariance=cov),
+        )
 
 
 def _odometry_rows(recording: Recording, robot) -> np.ndarray:
@@ -121,15 +137,32 @@ def _scan_messages(m: _Msgs, recording: Recording, sensor: dict):
         dt = (rev.t[-1] - rev.t[0]) / (n - 1) if n > 1 else 0.0
         r = np.where(rev.range > 0, rev.range, np.inf).astype(np.float32)
         T = m.T
-        samples = T["Float64MultiArray"](layout=T["MultiArrayLayout"](dim=[
-            T["MultiArrayDimension"](label="field", size=4, stride=4 * n),
-            T["MultiArrayDimension"](label="beam", size=n, stride=n)], data_offset=0),
-            data=np.concatenate([rev.t, rev.angle, rev.range, rev.quality.astype(np.float64)]))
-        yield float(rev.t[0]), T["LaserScan"](
-            header=m.header(float(rev.t[0]), "laser"), angle_min=float(a[0]), angle_max=float(a[0] + inc * (n - 1)),
-            angle_increment=float(inc), time_increment=float(dt), scan_time=float(dt * n),
-            range_min=float(sensor.get("min_range", 0.0)), range_max=float(sensor.get("max_range", 100.0)),
-            ranges=r, intensities=rev.quality.astype(np.float32)), samples
+        samples = T["Float64MultiArray"](
+            layout=T["MultiArrayLayout"](
+                dim=[
+                    T["MultiArrayDimension"](label="field", size=4, stride=4 * n),
+                    T["MultiArrayDimension"](label="beam", size=n, stride=n),
+                ],
+                data_offset=0,
+            ),
+            data=np.concatenate([rev.t, rev.angle, rev.range, rev.quality.astype(np.float64)]),
+        )
+        yield (
+            float(rev.t[0]),
+            T["LaserScan"](
+                header=m.header(float(rev.t[0]), "laser"),
+                angle_min=float(a[0]),
+                angle_max=float(a[0] + inc * (n - 1)),
+                angle_increment=float(inc),
+                time_increment=float(dt),
+                scan_time=float(dt * n),
+                range_min=float(sensor.get("min_range", 0.0)),
+                range_max=float(sensor.get("max_range", 100.0)),
+                ranges=r,
+                intensities=rev.quality.astype(np.float32),
+            ),
+            samples,
+        )
 
 
 def export_bag(out, recording: Recording, *, mapper=None, config=None, storage: str = "sqlite3") -> Path:
@@ -190,10 +223,18 @@ def _write_inputs(w, m: _Msgs, rec: Recording, cfg) -> None:
         put, T = _writer(w, m, "/imu", "sensor_msgs/msg/Imu"), m.T
         cov, unknown = np.zeros(9), np.r_[-1.0, np.zeros(8)]
         for t, rate, yaw in zip(rec.gyro.t, rec.gyro.rate, rec.gyro.yaw):
-            put(float(t), T["Imu"](header=m.header(float(t), "base_link"), orientation=m.pose(0, 0, float(yaw)).orientation,
-                                   orientation_covariance=cov, angular_velocity=T["Vector3"](x=0.0, y=0.0, z=float(rate)),
-                                   angular_velocity_covariance=cov, linear_acceleration=T["Vector3"](x=0.0, y=0.0, z=0.0),
-                                   linear_acceleration_covariance=unknown))
+            put(
+                float(t),
+                T["Imu"](
+                    header=m.header(float(t), "base_link"),
+                    orientation=m.pose(0, 0, float(yaw)).orientation,
+                    orientation_covariance=cov,
+                    angular_velocity=T["Vector3"](x=0.0, y=0.0, z=float(rate)),
+                    angular_velocity_covariance=cov,
+                    linear_acceleration=T["Vector3"](x=0.0, y=0.0, z=0.0),
+                    linear_acceleration_covariance=unknown,
+                ),
+            )
     if len(rec.truth):
         put = _writer(w, m, "/ground_truth", "nav_msgs/msg/Odometry")
         g = rec.truth
@@ -215,8 +256,9 @@ def _write_results(w, m: _Msgs, mapper) -> None:
     opt: Optional[np.ndarray] = mapper.optimized
     if opt is not None and len(opt):
         path = [T["PoseStamped"](header=m.header(float(t), "map"), pose=m.pose(x, y, th)) for t, x, y, th in opt]
-        _writer(w, m, "/lidarmap/path_optimized", "nav_msgs/msg/Path")(t_end, T["Path"](header=m.header(t_end, "map"),
-                                                                                         poses=path))
+        _writer(w, m, "/lidarmap/path_optimized", "nav_msgs/msg/Path")(
+            t_end, T["Path"](header=m.header(t_end, "map"), poses=path)
+        )
     _writer(w, m, "/map", "nav_msgs/msg/OccupancyGrid")(t_end, occupancy_grid(m, mapper.grid, t_end))
 
 
@@ -228,6 +270,7 @@ def occupancy_grid(m: _Msgs, grid, t: float):
     data = np.where(log_odds == 0.0, -1, np.round(100.0 * p)).astype(np.int8)
     rows, cols = data.shape
     ox, oy = grid.origin
-    info = m.T["MapMetaData"](map_load_time=m.stamp(t), resolution=float(grid.resolution), width=cols, height=rows,
-                              origin=m.pose(ox, oy, 0.0))
+    info = m.T["MapMetaData"](
+        map_load_time=m.stamp(t), resolution=float(grid.resolution), width=cols, height=rows, origin=m.pose(ox, oy, 0.0)
+    )
     return m.T["OccupancyGrid"](header=m.header(t, "map"), info=info, data=data.ravel())

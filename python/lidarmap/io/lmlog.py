@@ -53,6 +53,7 @@ not finite raises :class:`LogFormatError` naming the file and the byte offset; w
 lost are reported. A last chunk cut short (the writer stopped mid-chunk) is dropped with a
 warning and ``meta["log_complete"]`` is False. A reader refuses a newer major version.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -138,8 +139,12 @@ class LogWriter:
         if not (isinstance(flush_interval, (int, float)) and flush_interval >= 0 and np.isfinite(flush_interval)):
             raise ValueError(f"flush_interval must be a finite number of seconds >= 0, got {flush_interval!r}")
         self.path = Path(path)
-        header = {"format": "lidarmap-log", "version": FORMAT_VERSION, "streams": _schema(),
-                  "meta": _jsonable(dict(meta or {}))}
+        header = {
+            "format": "lidarmap-log",
+            "version": FORMAT_VERSION,
+            "streams": _schema(),
+            "meta": _jsonable(dict(meta or {})),
+        }
         try:
             head_payload = json.dumps(header, allow_nan=False, separators=(",", ":")).encode("utf-8")
         except (TypeError, ValueError) as exc:
@@ -167,8 +172,9 @@ class LogWriter:
     def write_stream(self, stream: _Stream) -> None:
         """Append the rows of one stream (a LidarSamples, GyroReadings, ... instance)."""
         if not isinstance(stream, tuple(STREAMS.values())):
-            raise TypeError(f"stream must be one of {', '.join(c.__name__ for c in STREAMS.values())}, "
-                            f"got {type(stream).__name__}")
+            raise TypeError(
+                f"stream must be one of {', '.join(c.__name__ for c in STREAMS.values())}, got {type(stream).__name__}"
+            )
         name = stream.NAME.encode("ascii")
         n = len(stream)
         if n == 0:
@@ -177,9 +183,15 @@ class LogWriter:
         # Large streams are split so that a chunk's length fits its u32 field.
         step = max(1, min(_MAX_ROWS, _CHUNK_BYTES // sum(np.dtype(c.dtype).itemsize for c in stream.COLUMNS)))
         for i in range(0, n, step):
-            cols = [getattr(stream, c.name)[i:i + step] for c in stream.COLUMNS]
-            payload = bytes([len(name)]) + name + _ROWS.pack(len(cols[0])) + b"".join(
-                np.ascontiguousarray(c, dtype=np.dtype(col.dtype)).tobytes() for c, col in zip(cols, stream.COLUMNS))
+            cols = [getattr(stream, c.name)[i : i + step] for c in stream.COLUMNS]
+            payload = (
+                bytes([len(name)])
+                + name
+                + _ROWS.pack(len(cols[0]))
+                + b"".join(
+                    np.ascontiguousarray(c, dtype=np.dtype(col.dtype)).tobytes() for c, col in zip(cols, stream.COLUMNS)
+                )
+            )
             parts.append(_chunk(b"DATA", payload))
         with self._lock:
             self._check_open()
@@ -297,7 +309,7 @@ class _Buffer:
             self.buf += data
         view = memoryview(self.buf)
         try:
-            return view[self.start:self.start + n].tobytes()
+            return view[self.start : self.start + n].tobytes()
         finally:
             view.release()
 
@@ -305,7 +317,7 @@ class _Buffer:
         self.start += n
         self.pos += n
         if self.start > (1 << 20) and self.start > len(self.buf) // 2:
-            del self.buf[:self.start]
+            del self.buf[: self.start]
             self.start = 0
 
 
@@ -343,7 +355,7 @@ class _Reader:
         if len(data) < _CHUNK_HEAD.size + length + _CRC.size:
             return None
         (crc,) = _CRC.unpack_from(data, _CHUNK_HEAD.size + length)
-        if zlib.crc32(memoryview(data)[:_CHUNK_HEAD.size + length]) != crc:
+        if zlib.crc32(memoryview(data)[: _CHUNK_HEAD.size + length]) != crc:
             return None
         return kind, length
 
@@ -368,11 +380,11 @@ class _Reader:
         if len(data) < 8 + 1:
             return None
         kind, length = _CHUNK_HEAD.unpack_from(data)
-        payload = data[8:8 + min(length, 512)]  # the name and row count are at the start
+        payload = data[8 : 8 + min(length, 512)]  # the name and row count are at the start
         if kind != b"DATA" or len(payload) < 1:
             return None
         k = payload[0]
-        name = bytes(payload[1:1 + k]).decode("ascii", errors="replace")
+        name = bytes(payload[1 : 1 + k]).decode("ascii", errors="replace")
         if name not in self.columns or len(payload) < 1 + k + _ROWS.size:
             return None
         (rows,) = _ROWS.unpack_from(payload, 1 + k)
@@ -384,10 +396,12 @@ class _Reader:
         complete, checksummed chunk and record what was skipped."""
         if not self.salvage:
             raise LogFormatError(
-                self.p, None,
+                self.p,
+                None,
                 f"{why} in the chunk at byte {pos} (chunk {self.chunks + 1} of the file), which the file goes on "
                 "past: the log is damaged, not cut short; read_log(..., salvage=True) (`lidarmap replay "
-                "--salvage`) recovers every intact chunk after it and reports the rows lost")
+                "--salvage`) recovers every intact chunk after it and reports the rows lost",
+            )
         start = self.b.pos
         self.b.consume(1)
         while True:
@@ -436,33 +450,37 @@ class _Reader:
                     self._damage(pos, f"a length of {length} bytes, beyond max_chunk_bytes", None)
                     continue
                 raise LogLimitError(
-                    p, None,
+                    p,
+                    None,
                     f"the {bytes(kind).decode().strip()} chunk at byte {pos} declares {length} bytes, more than "
                     f"{self.limits.max_chunk_bytes} (the limit max_chunk_bytes): a damaged length field "
                     "(read_log(..., salvage=True), --salvage on the command line, skips it), or raise the limit if the file is genuine "
-                    "(lidarmap.io.read_limits(max_chunk_bytes=...), --max-chunk-bytes on the command line)")
+                    "(lidarmap.io.read_limits(max_chunk_bytes=...), --max-chunk-bytes on the command line)",
+                )
             total = _CHUNK_HEAD.size + length + _CRC.size
             data = self.b.peek(total)
             if len(data) < total:
                 # Past the end of the data: the writer stopped mid-chunk -- unless a complete
                 # chunk follows inside what is left, when the length field itself is damaged.
                 if self._valid_chunk_inside(data, self.limits.max_chunk_bytes):
-                    self._damage(pos, "a damaged length field (it runs past the chunks that follow)",
-                                 self._declared_rows(data))
+                    self._damage(
+                        pos, "a damaged length field (it runs past the chunks that follow)", self._declared_rows(data)
+                    )
                     continue
                 self._cut_short(pos)
                 break
             (crc,) = _CRC.unpack_from(data, _CHUNK_HEAD.size + length)
-            if zlib.crc32(memoryview(data)[:_CHUNK_HEAD.size + length]) != crc:
+            if zlib.crc32(memoryview(data)[: _CHUNK_HEAD.size + length]) != crc:
                 self._damage(pos, "checksum mismatch", self._declared_rows(data))
                 continue
-            payload = memoryview(data)[_CHUNK_HEAD.size:_CHUNK_HEAD.size + length]
+            payload = memoryview(data)[_CHUNK_HEAD.size : _CHUNK_HEAD.size + length]
             if self.header is None:
                 if kind != b"HEAD":
                     raise LogFormatError(p, None, f"the first chunk (byte {pos}) must be HEAD, got {bytes(kind)!r}")
                 self.header = _parse_header(p, bytes(payload), pos)
-                self.columns = {n: [(c[0], np.dtype(c[1])) for c in s["columns"]]
-                                for n, s in self.header["streams"].items()}
+                self.columns = {
+                    n: [(c[0], np.dtype(c[1])) for c in s["columns"]] for n, s in self.header["streams"].items()
+                }
                 self.parts = {n: [] for n in self.columns}
             elif kind == b"HEAD":
                 self._bad_chunk(pos, "a second HEAD chunk", None)
@@ -483,14 +501,21 @@ class _Reader:
                 if len(rest):
                     if not self.salvage:
                         raise LogFormatError(p, None, f"data after the END chunk at byte {self.b.pos}")
-                    warnings.warn(f"{p}: data after the END chunk at byte {self.b.pos} is not read", RuntimeWarning,
-                                  stacklevel=3)
+                    warnings.warn(
+                        f"{p}: data after the END chunk at byte {self.b.pos} is not read", RuntimeWarning, stacklevel=3
+                    )
                 break
             self.b.consume(total)
             self.chunks += 1
         if self.src.corrupt:
-            self.damaged.append({"byte": self.b.pos, "bytes": None, "rows": None,
-                                 "why": self.src.corrupt + "; the rest of the file cannot be decompressed"})
+            self.damaged.append(
+                {
+                    "byte": self.b.pos,
+                    "bytes": None,
+                    "rows": None,
+                    "why": self.src.corrupt + "; the rest of the file cannot be decompressed",
+                }
+            )
         if self.header is None:
             raise LogFormatError(p, None, "no header chunk")
         return self._recording()
@@ -506,8 +531,12 @@ class _Reader:
 
     def _cut_short(self, pos: int) -> None:
         what = "a cut gzip stream" if self.src.truncated else "the writer stopped"
-        warnings.warn(f"{self.p}: the last chunk (byte {pos}) is cut short ({what}); read the "
-                      f"{self.chunks} complete chunks before it", RuntimeWarning, stacklevel=4)
+        warnings.warn(
+            f"{self.p}: the last chunk (byte {pos}) is cut short ({what}); read the "
+            f"{self.chunks} complete chunks before it",
+            RuntimeWarning,
+            stacklevel=4,
+        )
 
     def _count_non_finite(self, name: str, cols: Dict[str, np.ndarray]) -> None:
         for col, arr in cols.items():
@@ -520,9 +549,12 @@ class _Reader:
         p, columns, parts = self.p, self.columns, self.parts
         for name in columns.keys() - STREAMS.keys():
             if parts[name]:
-                warnings.warn(f"{p}: stream {name!r} is not known to this version of lidarmap; its "
-                              f"{sum(len(next(iter(c.values()))) for c in parts[name])} rows are not read",
-                              RuntimeWarning, stacklevel=3)
+                warnings.warn(
+                    f"{p}: stream {name!r} is not known to this version of lidarmap; its "
+                    f"{sum(len(next(iter(c.values()))) for c in parts[name])} rows are not read",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
         meta = dict(self.header.get("meta") or {})
         meta["log_complete"] = self.complete and not self.damaged
         if self.non_finite:
@@ -533,7 +565,9 @@ class _Reader:
                 streams[name] = cls.empty()
                 continue
             try:
-                streams[name] = cls(**{col: np.concatenate([pt[col] for pt in parts[name]]) for col, _ in columns[name]})
+                streams[name] = cls(
+                    **{col: np.concatenate([pt[col] for pt in parts[name]]) for col, _ in columns[name]}
+                )
             except (TypeError, ValueError) as exc:
                 raise LogFormatError(p, None, f"stream {name!r}: {exc}") from exc
         if self.damaged:
@@ -559,13 +593,22 @@ class _Reader:
             "lost_rows_exact": exact,
             "rows_read": read,
         }
-        how = "counted against the END chunk's totals" if self.end_rows is not None else (
-            "from the damaged chunks' own headers" if exact else
-            "from the damaged chunks' headers where readable: a lower bound")
+        how = (
+            "counted against the END chunk's totals"
+            if self.end_rows is not None
+            else (
+                "from the damaged chunks' own headers"
+                if exact
+                else "from the damaged chunks' headers where readable: a lower bound"
+            )
+        )
         rows = ", ".join(f"{r} {n}" for n, r in lost.items()) or "none known"
-        warnings.warn(f"{self.p}: salvaged: skipped {len(self.damaged)} damaged part(s) (first at byte "
-                      f"{self.damaged[0]['byte']}: {self.damaged[0]['why']}); rows lost: {rows} ({how})",
-                      RuntimeWarning, stacklevel=4)
+        warnings.warn(
+            f"{self.p}: salvaged: skipped {len(self.damaged)} damaged part(s) (first at byte "
+            f"{self.damaged[0]['byte']}: {self.damaged[0]['why']}); rows lost: {rows} ({how})",
+            RuntimeWarning,
+            stacklevel=4,
+        )
         return report
 
 
@@ -623,8 +666,9 @@ def _parse_header(p: Path, payload: bytes, pos: int) -> Dict[str, Any]:
     if isinstance(version, bool) or not isinstance(version, int) or version < 1:
         raise LogFormatError(p, None, f"bad format version {version!r}")
     if version > FORMAT_VERSION:
-        raise LogFormatError(p, None, f"format version {version} is newer than this reader's ({FORMAT_VERSION}); "
-                                      "upgrade lidarmap")
+        raise LogFormatError(
+            p, None, f"format version {version} is newer than this reader's ({FORMAT_VERSION}); upgrade lidarmap"
+        )
     if not isinstance(header.get("meta", {}), dict):
         raise LogFormatError(p, None, f"the header's meta must be a JSON object, got {type(header['meta']).__name__}")
     streams = header.get("streams")
@@ -643,10 +687,16 @@ def _parse_header(p: Path, payload: bytes, pos: int) -> Dict[str, Any]:
             try:
                 dt = np.dtype(c[1])
             except Exception:  # numpy raises TypeError, ValueError or SyntaxError for odd strings
-                raise LogFormatError(p, None, f"stream {name!r}, column {c[0]!r}: {c[1]!r:.40} is not a dtype") from None
+                raise LogFormatError(
+                    p, None, f"stream {name!r}, column {c[0]!r}: {c[1]!r:.40} is not a dtype"
+                ) from None
             if dt.kind not in _DTYPE_KINDS or dt.subdtype is not None or dt.names is not None or dt.byteorder == ">":
-                raise LogFormatError(p, None, f"stream {name!r}, column {c[0]!r}: dtype {c[1]!r:.40} is not a "
-                                              "little-endian number (bool, int, uint or float)")
+                raise LogFormatError(
+                    p,
+                    None,
+                    f"stream {name!r}, column {c[0]!r}: dtype {c[1]!r:.40} is not a "
+                    "little-endian number (bool, int, uint or float)",
+                )
             parsed.append((c[0], dt))
         if len({c for c, _ in parsed}) != len(parsed):
             raise LogFormatError(p, None, f"stream {name!r} declares a column twice")
@@ -661,7 +711,7 @@ def _parse_data(p: Path, payload: memoryview, pos: int, columns: Dict[str, List[
     if len(payload) < 1:
         raise LogFormatError(p, None, f"empty DATA chunk at byte {pos}")
     k = payload[0]
-    name = bytes(payload[1:1 + k]).decode("ascii", errors="replace")
+    name = bytes(payload[1 : 1 + k]).decode("ascii", errors="replace")
     if name not in columns:
         raise LogFormatError(p, None, f"DATA chunk at byte {pos} is for the undeclared stream {name!r}")
     if len(payload) < 1 + k + _ROWS.size:
@@ -670,8 +720,9 @@ def _parse_data(p: Path, payload: memoryview, pos: int, columns: Dict[str, List[
     off = 1 + k + _ROWS.size
     need = off + rows * sum(dt.itemsize for _, dt in columns[name])
     if need != len(payload):
-        raise LogFormatError(p, None, f"DATA chunk at byte {pos} ({name}, {rows} rows) has {len(payload)} bytes, "
-                                      f"expected {need}")
+        raise LogFormatError(
+            p, None, f"DATA chunk at byte {pos} ({name}, {rows} rows) has {len(payload)} bytes, expected {need}"
+        )
     cols = {}
     for col, dt in columns[name]:
         cols[col] = np.frombuffer(payload, dtype=dt, count=rows, offset=off).copy()
@@ -681,6 +732,10 @@ def _parse_data(p: Path, payload: memoryview, pos: int, columns: Dict[str, List[
         bad = ~(np.abs(t) <= _MAX_ABS_TIME)  # NaN fails the comparison too
         if bad.any():
             r = int(np.argmax(bad))
-            raise LogFormatError(p, None, f"DATA chunk at byte {pos} ({name}): row {r} has the time stamp "
-                                          f"t = {t[r]!r} s, not a finite time within +-1e12 s")
+            raise LogFormatError(
+                p,
+                None,
+                f"DATA chunk at byte {pos} ({name}): row {r} has the time stamp "
+                f"t = {t[r]!r} s, not a finite time within +-1e12 s",
+            )
     return name, cols

@@ -5,6 +5,7 @@ thesis's style), one TUM file per trajectory (``trajectory_<name>.tum``: predict
 corrected, optimized, groundtruth) and ``config.yaml``. Every input is checked before the
 first file is written, so a bad argument leaves no partial output.
 """
+
 from __future__ import annotations
 
 import os
@@ -16,8 +17,16 @@ import numpy as np
 __all__ = ["save_run"]
 
 
-def save_run(out_dir: Union[str, Path], grid, trajectories: Mapping[str, Optional[np.ndarray]], config, *,
-             title: str = "", dpi: int = 120, size=None) -> Dict[str, Path]:
+def save_run(
+    out_dir: Union[str, Path],
+    grid,
+    trajectories: Mapping[str, Optional[np.ndarray]],
+    config,
+    *,
+    title: str = "",
+    dpi: int = 120,
+    size=None,
+) -> Dict[str, Path]:
     """Write a run's files to ``out_dir`` (created if needed); returns {file name: path}.
 
     Parameters
@@ -58,8 +67,15 @@ def _draw(path: Path, grid, trajectories, title: str, dpi: int, size=None) -> Pa
 
     figsize = tuple(size) if size is not None else native_size(grid, dpi=dpi)
     fig = plt.figure(figsize=figsize, dpi=dpi)  # the axes' pixels decide how finely the map is drawn
-    plot_map(grid, trajectories.get("predicted"), trajectories.get("corrected"), ax=fig.subplots(),
-             groundtruth=trajectories.get("groundtruth"), optimized=trajectories.get("optimized"), title=title)
+    plot_map(
+        grid,
+        trajectories.get("predicted"),
+        trajectories.get("corrected"),
+        ax=fig.subplots(),
+        groundtruth=trajectories.get("groundtruth"),
+        optimized=trajectories.get("optimized"),
+        title=title,
+    )
     fig.savefig(path, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return path

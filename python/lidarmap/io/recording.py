@@ -20,6 +20,7 @@ A live run is fed to the mapper chunk by chunk as the link delivers it; a record
 keeps those chunks in ``received``, and :meth:`Recording.chunks` gives them back, so that
 a replay feeds the mapper exactly what the live run fed it.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -67,8 +68,13 @@ class _Stream:
         n = None
         for col in self.COLUMNS:
             value = getattr(self, col.name)
-            if (type(value) is np.ndarray and value.dtype == col.dtype and value.ndim == 1
-                    and value.flags.c_contiguous and (n is None or value.shape[0] == n)):
+            if (
+                type(value) is np.ndarray
+                and value.dtype == col.dtype
+                and value.ndim == 1
+                and value.flags.c_contiguous
+                and (n is None or value.shape[0] == n)
+            ):
                 n = value.shape[0]  # already in the column's layout: kept as it is
                 continue
             arr = np.asarray(value)
@@ -304,11 +310,15 @@ class Recording:
         for name in Received.COUNTED:
             counts = getattr(rec, name)
             if (counts < 0).any() or int(counts.sum()) != len(getattr(self, name)):
-                raise ValueError(f"the received chunks count {int(counts.sum())} {name} rows, the recording "
-                                 f"holds {len(getattr(self, name))}")
+                raise ValueError(
+                    f"the received chunks count {int(counts.sum())} {name} rows, the recording "
+                    f"holds {len(getattr(self, name))}"
+                )
         edges = {n: np.concatenate([[0], np.cumsum(getattr(rec, n))]) for n in Received.COUNTED}
-        return [Recording(**{n: _rows(getattr(self, n), int(edges[n][k]), int(edges[n][k + 1]))
-                             for n in Received.COUNTED}) for k in range(len(rec))]
+        return [
+            Recording(**{n: _rows(getattr(self, n), int(edges[n][k]), int(edges[n][k + 1])) for n in Received.COUNTED})
+            for k in range(len(rec))
+        ]
 
     @property
     def start_time(self) -> float:

@@ -25,6 +25,7 @@ A topic of each kind is found automatically when the bag has one of that message
 with several, the ``*_topic`` arguments (``--scan-topic`` and friends) choose. Times are
 seconds from the whole second before the first message (``meta["time_origin_ns"]``).
 """
+
 from __future__ import annotations
 
 import math
@@ -40,8 +41,13 @@ from .recording import GroundTruth, GyroReadings, LidarSamples, Recording
 __all__ = ["BagRun", "INSTALL_HINT", "is_rosbag", "read_rosbag"]
 
 INSTALL_HINT = "reading or writing ROS bags needs the rosbags package: pip install 'lidarmap[ros]'"
-SCAN, ODOM, IMU, POSE, TF = ("sensor_msgs/msg/LaserScan", "nav_msgs/msg/Odometry", "sensor_msgs/msg/Imu",
-                             "geometry_msgs/msg/PoseStamped", "tf2_msgs/msg/TFMessage")
+SCAN, ODOM, IMU, POSE, TF = (
+    "sensor_msgs/msg/LaserScan",
+    "nav_msgs/msg/Odometry",
+    "sensor_msgs/msg/Imu",
+    "geometry_msgs/msg/PoseStamped",
+    "tf2_msgs/msg/TFMessage",
+)
 _MAGIC = (b"#ROSBAG V2.0", b"\x89MCAP", b"SQLite format 3\x00")
 
 
@@ -66,7 +72,9 @@ def is_rosbag(path) -> bool:
             head = f.read(16)
     except OSError:
         return False
-    return any(head.startswith(m) for m in _MAGIC) and (p.suffix in (".bag", ".db3", ".mcap") or head.startswith(_MAGIC[0]))
+    return any(head.startswith(m) for m in _MAGIC) and (
+        p.suffix in (".bag", ".db3", ".mcap") or head.startswith(_MAGIC[0])
+    )
 
 
 @dataclass
@@ -95,9 +103,13 @@ def _rotation(q) -> np.ndarray:
     if n == 0.0:
         return np.eye(3)
     s = 2.0 / n
-    return np.array([[1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
-                     [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
-                     [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+            [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+            [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
+        ]
+    )
 
 
 def _choose(reader, msgtypes, given: Optional[str], what: str, option: str, exclude=()) -> Optional[str]:
@@ -106,8 +118,9 @@ def _choose(reader, msgtypes, given: Optional[str], what: str, option: str, excl
     if given is not None:
         present = {c.topic: c.msgtype for c in reader.connections}
         if given not in present:
-            raise ArgumentError(f"{option} {given}: the bag has no such topic (its {what} topics: "
-                                f"{', '.join(topics) or 'none'})")
+            raise ArgumentError(
+                f"{option} {given}: the bag has no such topic (its {what} topics: {', '.join(topics) or 'none'})"
+            )
         if present[given] not in msgtypes:
             raise ArgumentError(f"{option} {given}: a {present[given]} topic, expected {' or '.join(msgtypes)}")
         return given
@@ -181,8 +194,10 @@ def _scans(reader, topic, base, tree, info) -> tuple:
         ts, angles, ranges, quality = exact
     a, r = np.concatenate(angles), np.concatenate(ranges)
     a, r = _apply_mount(a, r, mount)
-    info["base_frame"], info["mount"] = base, [float(mount[0, 3]), float(mount[1, 3]),
-                                               math.atan2(mount[1, 0], mount[0, 0])]
+    info["base_frame"], info["mount"] = (
+        base,
+        [float(mount[0, 3]), float(mount[1, 3]), math.atan2(mount[1, 0], mount[0, 0])],
+    )
     return ts, a, r, np.concatenate(quality), base
 
 
@@ -280,9 +295,17 @@ def _imu(reader, topic, base, tree) -> tuple:
     return np.array(ts, dtype=np.int64), np.array(rates), np.array(yaws)
 
 
-def read_rosbag(path, *, scan_topic: Optional[str] = None, odom_topic: Optional[str] = None,
-                imu_topic: Optional[str] = None, groundtruth_topic: Optional[str] = None,
-                base_frame: Optional[str] = None, odom_frame: Optional[str] = None, lossless: bool = True) -> BagRun:
+def read_rosbag(
+    path,
+    *,
+    scan_topic: Optional[str] = None,
+    odom_topic: Optional[str] = None,
+    imu_topic: Optional[str] = None,
+    groundtruth_topic: Optional[str] = None,
+    base_frame: Optional[str] = None,
+    odom_frame: Optional[str] = None,
+    lossless: bool = True,
+) -> BagRun:
     """Read a ROS 1 bag (file) or ROS 2 bag (directory, sqlite3 or mcap) for mapping.
 
     Parameters
@@ -318,13 +341,21 @@ def read_rosbag(path, *, scan_topic: Optional[str] = None, odom_topic: Optional[
 
 def _read(reader, info, scan_topic, odom_topic, imu_topic, gt_topic, base, odom_frame) -> BagRun:
     gt_default = "/ground_truth" if any(c.topic == "/ground_truth" for c in reader.connections) else None
-    gt = _choose(reader, (ODOM, POSE), gt_topic or gt_default, "ground truth", "--groundtruth-topic") \
-        if (gt_topic or gt_default) else None
+    gt = (
+        _choose(reader, (ODOM, POSE), gt_topic or gt_default, "ground truth", "--groundtruth-topic")
+        if (gt_topic or gt_default)
+        else None
+    )
     scan = _choose(reader, (SCAN,), scan_topic, "sensor_msgs/LaserScan", "--scan-topic")
     if scan is None:
         raise LogFormatError(info["bag"], None, "the bag has no sensor_msgs/LaserScan topic")
-    odom = None if odom_topic == "/tf" else _choose(reader, (ODOM,), odom_topic, "nav_msgs/Odometry", "--odom-topic",
-                                                      exclude=() if gt is None else (gt,))
+    odom = (
+        None
+        if odom_topic == "/tf"
+        else _choose(
+            reader, (ODOM,), odom_topic, "nav_msgs/Odometry", "--odom-topic", exclude=() if gt is None else (gt,)
+        )
+    )
     imu = _choose(reader, (IMU,), imu_topic, "sensor_msgs/Imu", "--imu-topic")
     tree = _static_tree(reader)
     scan_ts, angle, rng, quality, base = _scans(reader, scan, base, tree, info)
@@ -351,12 +382,18 @@ def _read(reader, info, scan_topic, odom_topic, imu_topic, gt_topic, base, odom_
     if truth is not None and len(truth[0]):
         tt, tp, tw = truth
         z = np.zeros(len(tt))
-        truth_stream = GroundTruth(t=sec(tt), x=tp[:, 0], y=tp[:, 1], theta=tp[:, 2], v=tw[:, 0], omega=tw[:, 1],
-                                   wheel_left=z, wheel_right=z)
+        truth_stream = GroundTruth(
+            t=sec(tt), x=tp[:, 0], y=tp[:, 1], theta=tp[:, 2], v=tw[:, 0], omega=tw[:, 1], wheel_left=z, wheel_right=z
+        )
     o_s = sec(o_t)
     start = o_pose[0] if len(o_t) else (truth[1][0] if truth is not None and len(truth[0]) else np.zeros(3))
-    info.update({"topics": {"scan": scan, "odometry": odom, "imu": imu, "groundtruth": gt},
-                 "scans": len(scan_ts), "time_origin_ns": int(origin)})
+    info.update(
+        {
+            "topics": {"scan": scan, "odometry": odom, "imu": imu, "groundtruth": gt},
+            "scans": len(scan_ts),
+            "time_origin_ns": int(origin),
+        }
+    )
     meta = {"source": "rosbag", "bag": info["bag"], "start": [float(v) for v in start], **info}
     rec = Recording(lidar=lidar, gyro=gyro, truth=truth_stream, meta=meta)
     vel = _velocities(o_s, o_pose, o_tw)

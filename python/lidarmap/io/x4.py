@@ -30,6 +30,7 @@ are at the running sum of ``elapsed``. Readings above 16.384 m cannot come from 
 (its distance field ends there; the files hold a few 132299.27 and 250000.0): they are
 stored as no-returns (0.0) and counted in ``metadata["impossible_readings"]``.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -64,8 +65,11 @@ def read_x4(path) -> LaserLog:
         if toks[-1] == "":  # a trailing comma
             toks.pop()
         if len(toks) < 4:
-            raise LogFormatError(path, lineno, f"need distance, angle change, elapsed time and at least one range, "
-                                               f"got {len(toks)} value(s)")
+            raise LogFormatError(
+                path,
+                lineno,
+                f"need distance, angle change, elapsed time and at least one range, got {len(toks)} value(s)",
+            )
         head3 = numbers(toks[:3], path, lineno, "X4 scan")
         check_coordinates(head3[:2], path, lineno, "X4 scan")
         check_stamp(float(head3[2]), path, lineno, "X4 scan (elapsed)")
@@ -84,8 +88,9 @@ def read_x4(path) -> LaserLog:
 
     head = np.array(heads)
     moving = head[1:, 0] != 0.0
-    steps = np.column_stack([head[1:, 0] / 1000.0, np.zeros(len(head) - 1),
-                             np.where(moving, 0.0, -np.radians(head[1:, 1]))])
+    steps = np.column_stack(
+        [head[1:, 0] / 1000.0, np.zeros(len(head) - 1), np.where(moving, 0.0, -np.radians(head[1:, 1]))]
+    )
     odometry = _poses.chain(np.zeros(3), steps)
     times = np.concatenate([[0.0], np.cumsum(head[1:, 2])])
     if (np.diff(times) <= 0).any():
@@ -101,8 +106,12 @@ def read_x4(path) -> LaserLog:
     angles = [layouts[r.size] for r in ranges]
 
     sensor = SensorInfo(
-        name="YDLIDAR X4", fov=2.0 * np.pi, min_range=0.12, max_range=10.0,
-        angle_convention="-i * 360 deg / n (the X4 turns clockwise), beam 0 ahead", mount=(0.0, 0.0, 0.0),
+        name="YDLIDAR X4",
+        fov=2.0 * np.pi,
+        min_range=0.12,
+        max_range=10.0,
+        angle_convention="-i * 360 deg / n (the X4 turns clockwise), beam 0 ahead",
+        mount=(0.0, 0.0, 0.0),
     )
     metadata = {
         "first_line_pose_change": head[0].tolist(),
@@ -112,6 +121,14 @@ def read_x4(path) -> LaserLog:
         "straight_lines_with_angle_ignored": int(np.count_nonzero(moving & (head[1:, 1] != 0.0))),
     }
     return LaserLog(
-        times=times, ranges=ranges, angles=angles, odometry=odometry, reference_poses=None,
-        odometry_stream=None, sensor=sensor, source=str(Path(path)), format="x4", metadata=metadata,
+        times=times,
+        ranges=ranges,
+        angles=angles,
+        odometry=odometry,
+        reference_poses=None,
+        odometry_stream=None,
+        sensor=sensor,
+        source=str(Path(path)),
+        format="x4",
+        metadata=metadata,
     )

@@ -8,11 +8,19 @@ on a serial port (``firmware/PROTOCOL.md``).
 ...     link.command(1)
 ...     chunk = link.poll(0.5)       # a lidarmap.Recording
 """
+
 from __future__ import annotations
 
 from .client import LinkClosed, RobotLink, parse_address
 from .server import SimRobotServer
 from .text import TextLineParser, bearing_to_x4, x4_to_bearing
 
-__all__ = ["LinkClosed", "RobotLink", "SimRobotServer", "TextLineParser", "bearing_to_x4", "parse_address",
-           "x4_to_bearing"]
+__all__ = [
+    "LinkClosed",
+    "RobotLink",
+    "SimRobotServer",
+    "TextLineParser",
+    "bearing_to_x4",
+    "parse_address",
+    "x4_to_bearing",
+]

@@ -1,4 +1,5 @@
 """``python -m lidarmap.link run|teleop|sim-robot ...``"""
+
 import sys
 
 from .cli import main

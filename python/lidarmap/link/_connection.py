@@ -1,5 +1,6 @@
 """The connection's lifecycle: connect (and pick the protocol), settle it, drop it. A part
 of :class:`lidarmap.link.RobotLink`; the state it uses is set up there."""
+
 from __future__ import annotations
 
 import socket

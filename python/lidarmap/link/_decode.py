@@ -1,6 +1,7 @@
 """Decoding what the robot sends: text lines or frames into the pending streams, the
 robot's clock (shifted on when it restarts) and the clock offset from PONGs. A part of
 :class:`lidarmap.link.RobotLink`; the state it uses is set up there."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -72,8 +73,9 @@ class Decoder:
             if n:
                 t = t0 + np.arange(n) * (msg.sample_interval_us * 1e-6)
                 self._robot_seconds(msg.time_us + (n - 1) * msg.sample_interval_us, now)
-                self._pending.lidar.append((t, x4_to_bearing(msg.angles), msg.ranges.astype(np.float64),
-                                            msg.quality.astype(np.uint8)))
+                self._pending.lidar.append(
+                    (t, x4_to_bearing(msg.angles), msg.ranges.astype(np.float64), msg.quality.astype(np.uint8))
+                )
                 self._counts["lidar_samples"] += n
         elif isinstance(msg, proto.Gyro):
             self._pending.gyro.append((np.array([t0]), np.array([msg.rate]), np.array([msg.yaw])))

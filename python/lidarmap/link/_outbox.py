@@ -1,4 +1,5 @@
 """Decoded data on its way to ``poll()`` and to the log, shared by the live sources."""
+
 from __future__ import annotations
 
 import threading
@@ -11,17 +12,17 @@ import numpy as np
 from ..io.lmlog import LogWriter
 from ..io.recording import Commands, EncoderTicks, GyroReadings, LidarSamples, Received, Recording
 
-PUBLISH_INTERVAL = 0.1     # s between moves of decoded data to poll() and the log
-LOG_FLUSH_INTERVAL = 0.5   # s; with the publish interval, data is on disk within 0.6 s
+PUBLISH_INTERVAL = 0.1  # s between moves of decoded data to poll() and the log
+LOG_FLUSH_INTERVAL = 0.5  # s; with the publish interval, data is on disk within 0.6 s
 
 
 class Streams:
     """Decoded rows waiting to be published, per stream, as lists of column tuples."""
 
     def __init__(self) -> None:
-        self.lidar: List[Tuple[np.ndarray, ...]] = []      # t, angle, range, quality
-        self.gyro: List[Tuple[np.ndarray, ...]] = []       # t, rate, yaw
-        self.encoders: List[Tuple[np.ndarray, ...]] = []   # t, left, right
+        self.lidar: List[Tuple[np.ndarray, ...]] = []  # t, angle, range, quality
+        self.gyro: List[Tuple[np.ndarray, ...]] = []  # t, rate, yaw
+        self.encoders: List[Tuple[np.ndarray, ...]] = []  # t, left, right
 
     def samples(self) -> int:
         """LiDAR samples held."""
@@ -43,15 +44,21 @@ class Outbox:
     """Published chunks for ``poll()``, each also appended to the log (so the log holds
     exactly what ``poll()`` returns, in the same order)."""
 
-    def __init__(self, record: Union[None, str, Path], meta: Dict[str, Any], overwrite: bool,
-                 clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        record: Union[None, str, Path],
+        meta: Dict[str, Any],
+        overwrite: bool,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self.clock = clock  # the link's clock, s: the time each chunk is stamped as received
         self.lock = threading.RLock()
         self.ready = threading.Condition(self.lock)
         self.pending = Streams()
         self._chunks: List[Recording] = []
-        self._log = None if record is None else LogWriter(record, meta, flush_interval=LOG_FLUSH_INTERVAL,
-                                                         overwrite=overwrite)
+        self._log = (
+            None if record is None else LogWriter(record, meta, flush_interval=LOG_FLUSH_INTERVAL, overwrite=overwrite)
+        )
 
     def publish(self, commands: Optional[Commands] = None) -> None:
         """Move the pending rows (and ``commands``) out as one chunk (caller holds the lock)."""

@@ -1,6 +1,7 @@
 """Sending to the robot: motion commands, heartbeats that keep them alive, PINGs, and
 the sequence numbers a keyed robot checks (``firmware/PROTOCOL.md``). A part of
 :class:`lidarmap.link.RobotLink`; the state it uses is set up there."""
+
 from __future__ import annotations
 
 import math
@@ -15,10 +16,10 @@ from ..errors import LinkError
 from ..io.recording import VELOCITY_COMMAND
 from .text import command_code, command_line
 
-HEARTBEAT_INTERVAL = 0.1   # s; PROTOCOL.md: at least every 200 ms while a motion command is active
-_SEQ_EPOCH = 1704067200     # 2024-01-01 UTC, s
-_SEQ_PER_SECOND = 16        # frames per second of wall clock that the starting sequence number allows
-_REPLAY_JUMP = 1 << 16      # sequence numbers first skipped when the robot reports a replay
+HEARTBEAT_INTERVAL = 0.1  # s; PROTOCOL.md: at least every 200 ms while a motion command is active
+_SEQ_EPOCH = 1704067200  # 2024-01-01 UTC, s
+_SEQ_PER_SECOND = 16  # frames per second of wall clock that the starting sequence number allows
+_REPLAY_JUMP = 1 << 16  # sequence numbers first skipped when the robot reports a replay
 
 
 class LinkClosed(LinkError, ConnectionError):

@@ -20,6 +20,7 @@ The class is in four parts: this module (options, state, the background thread),
 :mod:`lidarmap.link._send` (commands, heartbeats, pings) and :mod:`lidarmap.link._decode`
 (bytes to rows, the robot's clock).
 """
+
 from __future__ import annotations
 
 import math
@@ -47,12 +48,34 @@ __all__ = ["LinkClosed", "RobotLink", "parse_address"]
 
 _PROTOCOLS = ("auto", "text", "framed")
 _RECV_SIZE = 65536
-_OFFSET_SAMPLES = 8         # PONGs kept for the clock offset (the one with the shortest round trip wins)
-_COUNTERS = ("bytes_received", "connections", "disconnects", "failed_attempts", "lidar_samples", "gyro_readings",
-             "encoder_readings", "text_lines", "bad_lines", "text_dropped_bytes", "frames", "crc_errors",
-             "oversized", "bad_version", "malformed", "unknown", "frame_dropped_bytes", "truncated_bytes",
-             "discarded_text_lines", "commands_sent", "heartbeats_sent", "pings_sent", "pongs",
-             "unexpected_messages", "replay_jumps")
+_OFFSET_SAMPLES = 8  # PONGs kept for the clock offset (the one with the shortest round trip wins)
+_COUNTERS = (
+    "bytes_received",
+    "connections",
+    "disconnects",
+    "failed_attempts",
+    "lidar_samples",
+    "gyro_readings",
+    "encoder_readings",
+    "text_lines",
+    "bad_lines",
+    "text_dropped_bytes",
+    "frames",
+    "crc_errors",
+    "oversized",
+    "bad_version",
+    "malformed",
+    "unknown",
+    "frame_dropped_bytes",
+    "truncated_bytes",
+    "discarded_text_lines",
+    "commands_sent",
+    "heartbeats_sent",
+    "pings_sent",
+    "pongs",
+    "unexpected_messages",
+    "replay_jumps",
+)
 _key_bytes = key_bytes  # the name the server imports
 
 
@@ -115,6 +138,7 @@ class RobotLink(Connection, Sender, Decoder):
     call it regularly. Use as a context manager or call :meth:`close` (which stops a
     moving robot first).
     """
+
     def __init__(
         self,
         host: str,
@@ -154,11 +178,18 @@ class RobotLink(Connection, Sender, Decoder):
         self._ping_interval = positive(ping_interval, "ping_interval", "s")
         self._t0 = time.monotonic()
         self.meta: Dict[str, Any] = {
-            "source": "lidarmap.link", "robot": f"{host}:{port}", "protocol": protocol,
-            "time_base": {"framed": "robot clock, s", "text": "arrival, s of the host's monotonic clock since "
-                          "the link started", "received": "s of the link's clock (host) when a chunk was handed on"},
-            "text_protocol": {"quality": "0 (the text protocol sends none)",
-                              "gyro_rate": "NaN (the text protocol sends only the yaw)"},
+            "source": "lidarmap.link",
+            "robot": f"{host}:{port}",
+            "protocol": protocol,
+            "time_base": {
+                "framed": "robot clock, s",
+                "text": "arrival, s of the host's monotonic clock since the link started",
+                "received": "s of the link's clock (host) when a chunk was handed on",
+            },
+            "text_protocol": {
+                "quality": "0 (the text protocol sends none)",
+                "gyro_rate": "NaN (the text protocol sends only the yaw)",
+            },
             **dict(meta or {}),
         }
         self._box = Outbox(record, self.meta, overwrite, clock=self.time)
@@ -177,7 +208,7 @@ class RobotLink(Connection, Sender, Decoder):
         counters, the clock offset."""
         self._lock = self._box.lock
         self._pending = self._box.pending
-        self._provisional = Streams()        # text lines received before the protocol is settled
+        self._provisional = Streams()  # text lines received before the protocol is settled
         self._pending_commands: List[Tuple[float, int, float, float]] = []  # host time, code, v, omega
         self._counts: Dict[str, int] = {k: 0 for k in _COUNTERS}
         self._acks: Dict[str, int] = {r: 0 for r in proto.ACK_RESULTS}
@@ -185,9 +216,9 @@ class RobotLink(Connection, Sender, Decoder):
         self._status: Optional[proto.Status] = None
         self._offset: Optional[float] = None  # robot clock minus link clock, s (kept across reconnections)
         self._time_base: Optional[str] = None  # "host" or "robot": fixed by the first protocol settled
-        self._replayed: Optional[int] = None   # seq of a command the robot refused as a replay
-        self._replay_streak = 0                # replays since the last accepted command
-        self._refused_as_observer = False      # the last command was refused: another client drives
+        self._replayed: Optional[int] = None  # seq of a command the robot refused as a replay
+        self._replay_streak = 0  # replays since the last accepted command
+        self._refused_as_observer = False  # the last command was refused: another client drives
         self._last_reconnect_time: Optional[float] = None
 
     def _init_socket(self) -> None:
@@ -195,10 +226,10 @@ class RobotLink(Connection, Sender, Decoder):
         motion state) and the reader thread's."""
         self._send_lock = threading.RLock()
         self._sock: Optional[socket.socket] = None
-        self._mode: Optional[str] = None     # "detect", "text" or "framed" on the current connection
+        self._mode: Optional[str] = None  # "detect", "text" or "framed" on the current connection
         self._settled = threading.Event()
         self._seq = initial_seq()
-        self._active: Optional[Tuple[str, tuple]] = None   # the motion command being kept alive
+        self._active: Optional[Tuple[str, tuple]] = None  # the motion command being kept alive
         self._last_motion: Optional[Tuple[Tuple[str, tuple], int]] = None  # the last command and its seq
         self._next_heartbeat = 0.0
         self._next_ping = 0.0
@@ -206,11 +237,11 @@ class RobotLink(Connection, Sender, Decoder):
         self._dropped_at: Optional[float] = None
         self._frames = proto.FrameDecoder()
         self._text = TextLineParser()
-        self._epoch_us = 0                   # added to the robot's clock after it restarted
+        self._epoch_us = 0  # added to the robot's clock after it restarted
         self._last_robot_us: Optional[int] = None
         self._check_epoch = False
-        self._fresh = False                  # no byte yet on this connection
-        self.refusal: Optional[str] = None   # the robot's BUSY line, when it had no slot for this link
+        self._fresh = False  # no byte yet on this connection
+        self.refusal: Optional[str] = None  # the robot's BUSY line, when it had no slot for this link
         self._closing = threading.Event()
 
     # ---------------------------------------------------------------- public state
@@ -278,9 +309,18 @@ class RobotLink(Connection, Sender, Decoder):
     def _decoder_counts(self) -> Dict[str, int]:
         """The current connection's decoder counters, by their names in stats()."""
         f, t = self._frames, self._text
-        return {"frames": f.frames, "crc_errors": f.crc_errors, "oversized": f.oversized, "bad_version": f.bad_version,
-                "malformed": f.malformed, "unknown": f.unknown, "frame_dropped_bytes": f.dropped_bytes,
-                "text_lines": t.lines, "bad_lines": t.bad_lines, "text_dropped_bytes": t.dropped_bytes}
+        return {
+            "frames": f.frames,
+            "crc_errors": f.crc_errors,
+            "oversized": f.oversized,
+            "bad_version": f.bad_version,
+            "malformed": f.malformed,
+            "unknown": f.unknown,
+            "frame_dropped_bytes": f.dropped_bytes,
+            "text_lines": t.lines,
+            "bad_lines": t.bad_lines,
+            "text_dropped_bytes": t.dropped_bytes,
+        }
 
     def wait_settled(self, timeout: float) -> bool:
         """Wait until the protocol of the current connection is known; True if it is."""

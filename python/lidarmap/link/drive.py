@@ -9,6 +9,7 @@ command a key stands for (the link keeps it alive with heartbeats until the next
 >>> KEY_CODES["w"], KEY_CODES["left"], KEY_CODES[" "]
 (1, 3, 0)
 """
+
 from __future__ import annotations
 
 import os
@@ -20,11 +21,31 @@ from typing import Callable, List, Optional
 __all__ = ["KEY_CODES", "KeyDriver", "TerminalKeys"]
 
 #: Key name (matplotlib's and the terminal's) -> thesis command.
-KEY_CODES = {"up": 1, "w": 1, "down": 2, "s": 2, "left": 3, "a": 3, "right": 4, "d": 4,
-             " ": 0, "space": 0, "escape": 0, "esc": 0}
+KEY_CODES = {
+    "up": 1,
+    "w": 1,
+    "down": 2,
+    "s": 2,
+    "left": 3,
+    "a": 3,
+    "right": 4,
+    "d": 4,
+    " ": 0,
+    "space": 0,
+    "escape": 0,
+    "esc": 0,
+}
 _NAMES = {0: "stop", 1: "forward", 2: "backward", 3: "left", 4: "right"}
-_ESCAPES = {"[A": "up", "[B": "down", "[C": "right", "[D": "left", "OA": "up", "OB": "down", "OC": "right",
-            "OD": "left"}
+_ESCAPES = {
+    "[A": "up",
+    "[B": "down",
+    "[C": "right",
+    "[D": "left",
+    "OA": "up",
+    "OB": "down",
+    "OC": "right",
+    "OD": "left",
+}
 
 
 class KeyDriver:
@@ -107,7 +128,7 @@ def parse_keys(text: str) -> List[str]:
     keys, i = [], 0
     while i < len(text):
         if text[i] == "\x1b":
-            name = _ESCAPES.get(text[i + 1:i + 3])
+            name = _ESCAPES.get(text[i + 1 : i + 3])
             keys.append(name or "esc")
             i += 3 if name else 1
         else:

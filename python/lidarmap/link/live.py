@@ -7,6 +7,7 @@ function a replay of the run's recording uses too, and :func:`map_live` closes t
 and maps what was still on its way before it finishes: so the recording holds exactly what
 was mapped, and replaying it gives the same trajectory and map.
 """
+
 from __future__ import annotations
 
 import threading
@@ -27,8 +28,14 @@ class LiveView(plots.LiveView):
     names: "up", "w", " ", "escape", ...); the keys it may use are taken off matplotlib's
     own shortcuts."""
 
-    def __init__(self, mapper, fps: float = 5.0, *, caption: Optional[Callable[[], str]] = None,
-                 on_key: Optional[Callable[[str], None]] = None):
+    def __init__(
+        self,
+        mapper,
+        fps: float = 5.0,
+        *,
+        caption: Optional[Callable[[], str]] = None,
+        on_key: Optional[Callable[[str], None]] = None,
+    ):
         if on_key is not None:
             _free_keys()
         super().__init__(rate=fps, title="lidarmap run")
@@ -66,8 +73,15 @@ class LinkWatch:
 
     A source without ``connected`` (a serial port) is never given up on."""
 
-    def __init__(self, source, *, give_up: Optional[float] = None, busy_after: Optional[float] = None,
-                 status: Optional[Callable[[str], None]] = None, clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        source,
+        *,
+        give_up: Optional[float] = None,
+        busy_after: Optional[float] = None,
+        status: Optional[Callable[[str], None]] = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self.source, self.give_up, self.busy_after = source, give_up, busy_after
         self._status = status or (lambda line: None)
         self._clock = clock
@@ -101,16 +115,26 @@ class LinkWatch:
             self._lost_at = None
         stats = self.source.stats() if hasattr(self.source, "stats") else {}
         if self.busy_after is not None and stats.get("bytes_received", 1) == 0 and now - self._since >= self.busy_after:
-            self.reason = (f"the robot accepted the connection but has sent nothing for {now - self._since:.0f} s: "
-                           "another client holds it")
+            self.reason = (
+                f"the robot accepted the connection but has sent nothing for {now - self._since:.0f} s: "
+                "another client holds it"
+            )
             return "busy"
         return None
 
 
-def map_live(source, mapper, *, duration: Optional[float] = None, view: Optional[LiveView] = None,
-             poll_timeout: float = 0.1, on_chunk: Optional[Callable[[Any], None]] = None,
-             stop: Optional[threading.Event] = None, watch: Optional[LinkWatch] = None,
-             on_step: Optional[Callable[[], None]] = None) -> Dict[str, Any]:
+def map_live(
+    source,
+    mapper,
+    *,
+    duration: Optional[float] = None,
+    view: Optional[LiveView] = None,
+    poll_timeout: float = 0.1,
+    on_chunk: Optional[Callable[[Any], None]] = None,
+    stop: Optional[threading.Event] = None,
+    watch: Optional[LinkWatch] = None,
+    on_step: Optional[Callable[[], None]] = None,
+) -> Dict[str, Any]:
     """Feed ``mapper`` with ``source.poll()`` chunks until ``duration`` s have passed (None:
     until Ctrl-C, ``stop`` is set, the window is closed or ``watch`` ends the run); then
     close the source (when it has ``close``), map what it still held, ``mapper.finish()``
@@ -118,8 +142,16 @@ def map_live(source, mapper, *, duration: Optional[float] = None, view: Optional
     summary: seconds, revolutions, lidar_samples, chunks, interrupted (Ctrl-C), stopped
     (``stop``), ended (the watch's "gone" or "busy", else "") and reason."""
     start = time.monotonic()
-    summary: Dict[str, Any] = {"seconds": 0.0, "revolutions": 0, "lidar_samples": 0, "chunks": 0,
-                               "interrupted": False, "stopped": False, "ended": "", "reason": ""}
+    summary: Dict[str, Any] = {
+        "seconds": 0.0,
+        "revolutions": 0,
+        "lidar_samples": 0,
+        "chunks": 0,
+        "interrupted": False,
+        "stopped": False,
+        "ended": "",
+        "reason": "",
+    }
     try:
         while duration is None or time.monotonic() - start < duration:
             if stop is not None and stop.is_set():

@@ -43,6 +43,7 @@ the ESP32 does.
 >>> with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), port=0) as server:
 ...     print(server.port)        # the port the system chose
 """
+
 from __future__ import annotations
 
 import logging
@@ -71,10 +72,10 @@ _log = logging.getLogger(__name__)
 MIN_RATE, MAX_RATE = 0.01, 20.0
 #: Bytes that may wait for a slow client before it is dropped.
 MAX_OUTBOX = 1 << 20
-_WATCHDOG = 0.5            # s, PROTOCOL.md
-_MAX_WATCHDOG = 60.0       # s
-_SEND_TIMEOUT = 2.0        # s a client's output may stay blocked
-_SNDBUF = 64 * 1024        # bytes of kernel buffer per client: a stalled one is seen early
+_WATCHDOG = 0.5  # s, PROTOCOL.md
+_MAX_WATCHDOG = 60.0  # s
+_SEND_TIMEOUT = 2.0  # s a client's output may stay blocked
+_SNDBUF = 64 * 1024  # bytes of kernel buffer per client: a stalled one is seen early
 _RECV = 65536
 
 
@@ -134,9 +135,20 @@ class SimRobotServer:
     keep : keep every Recording the simulator produced in :attr:`history` (for tests).
     """
 
-    def __init__(self, simulator: Simulator, *, host: str = "127.0.0.1", port: int = 0, protocol: str = "framed",
-                 rate: float = 1.0, key: Union[None, str, bytes] = None, watchdog: float = _WATCHDOG,
-                 tick: float = 0.01, send_timeout: Optional[float] = None, keep: bool = False):
+    def __init__(
+        self,
+        simulator: Simulator,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        protocol: str = "framed",
+        rate: float = 1.0,
+        key: Union[None, str, bytes] = None,
+        watchdog: float = _WATCHDOG,
+        tick: float = 0.01,
+        send_timeout: Optional[float] = None,
+        keep: bool = False,
+    ):
         if not isinstance(simulator, Simulator):
             raise TypeError(f"simulator must be a lidarmap.sim.Simulator, got {type(simulator).__name__}")
         if protocol not in ("text", "framed"):
@@ -163,9 +175,18 @@ class SimRobotServer:
         self._clients: Dict[int, _Client] = {}  # by slot
         self._thread: Optional[threading.Thread] = None
         self._wall = 0.0  # wall-clock time the simulator was last advanced to
-        self._counts: Dict[str, int] = {k: 0 for k in (
-            "clients", "bytes_sent", "dropped_clients", "client_errors", "stalled_clients", "server_errors",
-            "busy_refusals")}
+        self._counts: Dict[str, int] = {
+            k: 0
+            for k in (
+                "clients",
+                "bytes_sent",
+                "dropped_clients",
+                "client_errors",
+                "stalled_clients",
+                "server_errors",
+                "busy_refusals",
+            )
+        }
 
     def _make_robot(self):
         p = self.sim.params
@@ -175,8 +196,10 @@ class SimRobotServer:
         c.watchdog_s = self.watchdog * self.rate
         interval = 1e6 / p.lidar.sample_rate
         if abs(interval - round(interval)) > 1e-6 or not 1 <= round(interval) <= 65535:
-            raise ValueError(f"the simulator's LiDAR sample rate must give a whole number of microseconds between "
-                             f"samples (the X4: 5000 Hz, 200 us), got {p.lidar.sample_rate} Hz")
+            raise ValueError(
+                f"the simulator's LiDAR sample rate must give a whole number of microseconds between "
+                f"samples (the X4: 5000 Hz, 200 us), got {p.lidar.sample_rate} Hz"
+            )
         c.sample_interval_us = int(round(interval))
         c.scan_decihertz = min(127, int(round(p.lidar.scan_rate * 10)))
         c.max_wheel_speed = p.robot.forward_speed
@@ -184,14 +207,19 @@ class SimRobotServer:
         c.pulses_per_revolution = p.encoders.slots
         g = p.gyro
         if not 1 <= g.calibration_samples <= 65535:
-            raise ValueError(f"the gyro's calibration_samples must be 1-65535 for the firmware, got {g.calibration_samples}")
+            raise ValueError(
+                f"the gyro's calibration_samples must be 1-65535 for the firmware, got {g.calibration_samples}"
+            )
         c.calibration_samples = g.calibration_samples
         robot = _core.VirtualRobot(c)
         gyro = self.sim._gyro
         self._gyro_sensitivity = g.sensitivity
         self._gyro_bias = gyro.bias_estimate
-        robot.calibrate(np.asarray(gyro.calibration_raw, dtype=np.int16), int(round(self.sim.time * 1e6)),
-                        int(round(1e6 / g.sample_rate)))
+        robot.calibrate(
+            np.asarray(gyro.calibration_raw, dtype=np.int16),
+            int(round(self.sim.time * 1e6)),
+            int(round(1e6 / g.sample_rate)),
+        )
         return robot
 
     # ---------------------------------------------------------------- lifetime
@@ -324,8 +352,9 @@ class SimRobotServer:
         readers = [self._listener] + [c.sock for c in clients]
         writers = [c.sock for c in clients if c.outbox]
         try:
-            ready, writable, _ = select.select(readers, writers, [], max(0.0, min(next_tick - time.monotonic(),
-                                                                                 self.tick)))
+            ready, writable, _ = select.select(
+                readers, writers, [], max(0.0, min(next_tick - time.monotonic(), self.tick))
+            )
         except (OSError, ValueError):  # a client's socket was closed under us
             ready, writable = [], []
         if self._listener in ready:
@@ -483,11 +512,15 @@ class SimRobotServer:
         raw = np.clip(np.round((g.rate + self._gyro_bias) * self._gyro_sensitivity), -32768, 32767)
         self._robot.step(
             int(round(self.sim.time * 1e6)),
-            np.round(lid.t * 1e6).astype(np.int64), np.degrees(bearing_to_x4(lid.angle)),
+            np.round(lid.t * 1e6).astype(np.int64),
+            np.degrees(bearing_to_x4(lid.angle)),
             np.clip(np.round(lid.range * 4000.0), 0, 65535).astype(np.uint16),
-            np.round(g.t * 1e6).astype(np.int64), raw.astype(np.int16),
-            np.round(e.t * 1e6).astype(np.int64), np.asarray(e.left, dtype=np.int64),
-            np.asarray(e.right, dtype=np.int64))
+            np.round(g.t * 1e6).astype(np.int64),
+            raw.astype(np.int16),
+            np.round(e.t * 1e6).astype(np.int64),
+            np.asarray(e.left, dtype=np.int64),
+            np.asarray(e.right, dtype=np.int64),
+        )
 
     def _apply_motion(self) -> None:
         """What the UNO set its H-bridge to, applied to the simulator (now: commands are

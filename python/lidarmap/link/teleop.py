@@ -5,6 +5,7 @@
 it alive with heartbeats); a stop is sent on the way out, whatever ends the loop (``q``,
 the end of the keys, Ctrl-C or an error).
 """
+
 from __future__ import annotations
 
 from typing import Callable, Iterable, Iterator, Optional
@@ -24,8 +25,9 @@ def key_to_command(key: Optional[str]) -> Optional[int]:
     return KEY_COMMANDS.get(key) if key is not None else None
 
 
-def teleop(link, keys: Iterable[Optional[str]], *,
-           on_step: Optional[Callable[[Optional[str], Optional[int]], None]] = None) -> int:
+def teleop(
+    link, keys: Iterable[Optional[str]], *, on_step: Optional[Callable[[Optional[str], Optional[int]], None]] = None
+) -> int:
     """Drive ``link`` (a :class:`~lidarmap.link.RobotLink`) from a source of key names.
 
     ``keys`` yields a key name per key press, or None when no key came within its poll
@@ -57,8 +59,14 @@ def curses_keys(screen, period: float = 0.1) -> Iterator[Optional[str]]:
     ``space``, single characters; None after ``period`` s without a key."""
     import curses
 
-    names = {curses.KEY_UP: "up", curses.KEY_DOWN: "down", curses.KEY_LEFT: "left", curses.KEY_RIGHT: "right",
-             27: "esc", ord(" "): "space"}
+    names = {
+        curses.KEY_UP: "up",
+        curses.KEY_DOWN: "down",
+        curses.KEY_LEFT: "left",
+        curses.KEY_RIGHT: "right",
+        27: "esc",
+        ord(" "): "space",
+    }
     screen.keypad(True)
     screen.timeout(int(period * 1000))
     while True:

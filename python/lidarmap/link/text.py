@@ -10,6 +10,7 @@ a :class:`~lidarmap.recording.LidarSamples` bearing is counter-clockwise from th
 forward axis. :func:`x4_to_bearing` and :func:`bearing_to_x4` convert between the two:
 bearing = -angle (mod 2 pi).
 """
+
 from __future__ import annotations
 
 from typing import List, Tuple
@@ -60,8 +61,9 @@ def command_line(code: int) -> bytes:
     return b"%d\n" % command_code(code)
 
 
-def format_sample_lines(angle_deg: np.ndarray, distance_mm: np.ndarray, yaw_deg: np.ndarray, *,
-                        truncate_angle: bool = True) -> bytes:
+def format_sample_lines(
+    angle_deg: np.ndarray, distance_mm: np.ndarray, yaw_deg: np.ndarray, *, truncate_angle: bool = True
+) -> bytes:
     """Sample lines as the thesis's ESP32 writes them: samples farther than 1000 mm are left
     out (0 mm, no return, is kept), 5 decimals, the yaw wrapped into (0, 360] (exactly 0 is
     written as 360, as its ``if (a <= 0) a += 360``).

@@ -11,6 +11,7 @@ are 1/4 mm and angles 1/65536 turn; this API takes and returns SI units (m, rad,
 >>> CommandGuard(b"secret").check(msgs[0])
 'accepted'
 """
+
 from __future__ import annotations
 
 import math
@@ -24,13 +25,46 @@ from .. import _core
 from ..core._validate import as_vector
 
 __all__ = [
-    "CommandAck", "CommandGuard", "DiscreteCommand", "Encoders", "FrameDecoder", "Gyro", "Heartbeat",
-    "LidarSamples", "MESSAGE_TYPES", "MAX_PAYLOAD", "MAX_SAMPLES_PER_BATCH", "Message", "Ping", "Pong",
-    "PROTOCOL_VERSION", "SYNC", "Status", "VelocityCommand", "ACK_RESULTS", "FRAME_OVERHEAD", "MAX_FRAME_SIZE",
-    "MAX_KEY_SIZE", "ROBOT", "TAG_SIZE", "STATUS_WATCHDOG_TRIPPED", "STATUS_KEY_REQUIRED", "STATUS_LIDAR_OK",
-    "STATUS_GYRO_OK", "STATUS_GYRO_CALIBRATING", "STATUS_OBSERVER",
-    "encode_command_ack", "encode_discrete_command", "encode_encoders", "encode_gyro", "encode_heartbeat",
-    "encode_lidar_samples", "encode_ping", "encode_pong", "encode_status", "encode_velocity_command",
+    "CommandAck",
+    "CommandGuard",
+    "DiscreteCommand",
+    "Encoders",
+    "FrameDecoder",
+    "Gyro",
+    "Heartbeat",
+    "LidarSamples",
+    "MESSAGE_TYPES",
+    "MAX_PAYLOAD",
+    "MAX_SAMPLES_PER_BATCH",
+    "Message",
+    "Ping",
+    "Pong",
+    "PROTOCOL_VERSION",
+    "SYNC",
+    "Status",
+    "VelocityCommand",
+    "ACK_RESULTS",
+    "FRAME_OVERHEAD",
+    "MAX_FRAME_SIZE",
+    "MAX_KEY_SIZE",
+    "ROBOT",
+    "TAG_SIZE",
+    "STATUS_WATCHDOG_TRIPPED",
+    "STATUS_KEY_REQUIRED",
+    "STATUS_LIDAR_OK",
+    "STATUS_GYRO_OK",
+    "STATUS_GYRO_CALIBRATING",
+    "STATUS_OBSERVER",
+    "encode_command_ack",
+    "encode_discrete_command",
+    "encode_encoders",
+    "encode_gyro",
+    "encode_heartbeat",
+    "encode_lidar_samples",
+    "encode_ping",
+    "encode_pong",
+    "encode_status",
+    "encode_velocity_command",
 ]
 
 MESSAGE_TYPES: Dict[str, int] = dict(_core.PROTOCOL_MESSAGE_TYPES)
@@ -213,10 +247,15 @@ class FrameDecoder:
     """
 
     def __init__(self, capacity: int = MAX_FRAME_SIZE):
-        if isinstance(capacity, bool) or not isinstance(capacity, numbers.Integral) \
-                or not FRAME_OVERHEAD <= capacity <= MAX_FRAME_SIZE:
-            raise ValueError(f"capacity must be a whole number of bytes in [{FRAME_OVERHEAD}, {MAX_FRAME_SIZE}] "
-                             f"(the longest frame), got {capacity!r}")
+        if (
+            isinstance(capacity, bool)
+            or not isinstance(capacity, numbers.Integral)
+            or not FRAME_OVERHEAD <= capacity <= MAX_FRAME_SIZE
+        ):
+            raise ValueError(
+                f"capacity must be a whole number of bytes in [{FRAME_OVERHEAD}, {MAX_FRAME_SIZE}] "
+                f"(the longest frame), got {capacity!r}"
+            )
         self._d = _core.FrameDecoder(int(capacity))
 
     def feed(self, data) -> List[Message]:
@@ -261,8 +300,9 @@ def _key(key: Optional[bytes]) -> Optional[bytes]:
     return bytes(key)
 
 
-def encode_lidar_samples(seq: int, time_us: int, angles, ranges, quality=None, revolution_start=None,
-                         sample_interval_us: int = 0) -> bytes:
+def encode_lidar_samples(
+    seq: int, time_us: int, angles, ranges, quality=None, revolution_start=None, sample_interval_us: int = 0
+) -> bytes:
     """A LIDAR_SAMPLES frame. angles: rad (wrapped); ranges: m in [0, 16.38] (0 = no return);
     quality: 0..255 (default 255 where ranges > 0, else 0); at most 170 samples."""
     a = as_vector(angles, "angles", finite=True)
@@ -281,27 +321,46 @@ def encode_lidar_samples(seq: int, time_us: int, angles, ranges, quality=None, r
         raise ValueError("revolution_start must have the shape of angles")
     if not 0 <= int(sample_interval_us) <= 65535:
         raise ValueError(f"sample_interval_us must be in [0, 65535], got {sample_interval_us}")
-    return _core.encode_lidar_samples(_u32(seq, "seq"), _u64(time_us, "time_us"), a, r, q.astype(np.uint8), s,
-                                      int(sample_interval_us))
+    return _core.encode_lidar_samples(
+        _u32(seq, "seq"), _u64(time_us, "time_us"), a, r, q.astype(np.uint8), s, int(sample_interval_us)
+    )
 
 
 def encode_gyro(seq: int, time_us: int, rate: float, yaw: float) -> bytes:
     """A GYRO frame: rate in rad/s, yaw in rad."""
-    return _core.encode_gyro(_u32(seq, "seq"), _u64(time_us, "time_us"), _finite(rate, "rate", "rad/s"),
-                             _finite(yaw, "yaw", "rad"))
+    return _core.encode_gyro(
+        _u32(seq, "seq"), _u64(time_us, "time_us"), _finite(rate, "rate", "rad/s"), _finite(yaw, "yaw", "rad")
+    )
 
 
-def encode_encoders(seq: int, time_us: int, left_ticks: int, right_ticks: int, left_rpm: float, right_rpm: float) -> bytes:
+def encode_encoders(
+    seq: int, time_us: int, left_ticks: int, right_ticks: int, left_rpm: float, right_rpm: float
+) -> bytes:
     """An ENCODERS frame: cumulative signed ticks (int32) and RPM."""
     for v, n in ((left_ticks, "left_ticks"), (right_ticks, "right_ticks")):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not -2**31 <= v < 2**31:
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not -(2**31) <= v < 2**31:
             raise ValueError(f"{n} must be a 32-bit signed whole number, got {v!r}")
-    return _core.encode_encoders(_u32(seq, "seq"), _u64(time_us, "time_us"), int(left_ticks), int(right_ticks),
-                                 _finite(left_rpm, "left_rpm", "RPM"), _finite(right_rpm, "right_rpm", "RPM"))
+    return _core.encode_encoders(
+        _u32(seq, "seq"),
+        _u64(time_us, "time_us"),
+        int(left_ticks),
+        int(right_ticks),
+        _finite(left_rpm, "left_rpm", "RPM"),
+        _finite(right_rpm, "right_rpm", "RPM"),
+    )
 
 
-def encode_status(seq: int, time_us: int, command: int = 0, flags: int = 0, scan_rate: float = 0.0, rx_frames: int = 0,
-                  rx_crc_errors: int = 0, rx_dropped_bytes: int = 0, auth_failures: int = 0) -> bytes:
+def encode_status(
+    seq: int,
+    time_us: int,
+    command: int = 0,
+    flags: int = 0,
+    scan_rate: float = 0.0,
+    rx_frames: int = 0,
+    rx_crc_errors: int = 0,
+    rx_dropped_bytes: int = 0,
+    auth_failures: int = 0,
+) -> bytes:
     """A STATUS frame; scan_rate in Hz (sent in 0.01 Hz)."""
     rate = _finite(scan_rate, "scan_rate", "Hz")
     if not 0 <= rate <= 655.35:
@@ -309,10 +368,17 @@ def encode_status(seq: int, time_us: int, command: int = 0, flags: int = 0, scan
     for v, n in ((command, "command"), (flags, "flags")):
         if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 0 <= v <= 255:
             raise ValueError(f"{n} must be a whole number 0..255, got {v!r}")
-    return _core.encode_status(_u32(seq, "seq"), _u64(time_us, "time_us"), int(command), int(flags),
-                               int(round(rate * 100)), _u32(rx_frames, "rx_frames"),
-                               _u32(rx_crc_errors, "rx_crc_errors"), _u32(rx_dropped_bytes, "rx_dropped_bytes"),
-                               _u32(auth_failures, "auth_failures"))
+    return _core.encode_status(
+        _u32(seq, "seq"),
+        _u64(time_us, "time_us"),
+        int(command),
+        int(flags),
+        int(round(rate * 100)),
+        _u32(rx_frames, "rx_frames"),
+        _u32(rx_crc_errors, "rx_crc_errors"),
+        _u32(rx_dropped_bytes, "rx_dropped_bytes"),
+        _u32(auth_failures, "auth_failures"),
+    )
 
 
 def encode_discrete_command(seq: int, time_us: int, command: int, key: Optional[bytes] = None) -> bytes:
@@ -324,8 +390,9 @@ def encode_discrete_command(seq: int, time_us: int, command: int, key: Optional[
 
 def encode_velocity_command(seq: int, time_us: int, v: float, omega: float, key: Optional[bytes] = None) -> bytes:
     """A COMMAND_VELOCITY frame: v in m/s, omega in rad/s; tagged when ``key`` is given."""
-    return _core.encode_velocity_command(_u32(seq, "seq"), _u64(time_us, "time_us"), _finite(v, "v", "m/s"),
-                                         _finite(omega, "omega", "rad/s"), _key(key))
+    return _core.encode_velocity_command(
+        _u32(seq, "seq"), _u64(time_us, "time_us"), _finite(v, "v", "m/s"), _finite(omega, "omega", "rad/s"), _key(key)
+    )
 
 
 def encode_heartbeat(seq: int, time_us: int, key: Optional[bytes] = None) -> bytes:
@@ -333,15 +400,18 @@ def encode_heartbeat(seq: int, time_us: int, key: Optional[bytes] = None) -> byt
     return _core.encode_heartbeat(_u32(seq, "seq"), _u64(time_us, "time_us"), _key(key))
 
 
-def encode_command_ack(seq: int, time_us: int, acked_seq: int, acked_type: int, result: Union[str, int] = "accepted") -> bytes:
+def encode_command_ack(
+    seq: int, time_us: int, acked_seq: int, acked_type: int, result: Union[str, int] = "accepted"
+) -> bytes:
     """A COMMAND_ACK frame; ``result`` is one of ACK_RESULTS (or its index)."""
     code = ACK_RESULTS.index(result) if isinstance(result, str) and result in ACK_RESULTS else result
     if isinstance(code, bool) or not isinstance(code, numbers.Integral) or not 0 <= code < len(ACK_RESULTS):
         raise ValueError(f"result must be one of {ACK_RESULTS}, got {result!r}")
     if acked_type not in _CLASSES:
         raise ValueError(f"acked_type must be a message type, got {acked_type!r}")
-    return _core.encode_command_ack(_u32(seq, "seq"), _u64(time_us, "time_us"), _u32(acked_seq, "acked_seq"),
-                                    int(acked_type), int(code))
+    return _core.encode_command_ack(
+        _u32(seq, "seq"), _u64(time_us, "time_us"), _u32(acked_seq, "acked_seq"), int(acked_type), int(code)
+    )
 
 
 def encode_ping(seq: int, time_us: int, host_send_us: Optional[int] = None) -> bytes:
@@ -352,8 +422,12 @@ def encode_ping(seq: int, time_us: int, host_send_us: Optional[int] = None) -> b
 
 def encode_pong(seq: int, time_us: int, host_send_us: int, robot_receive_us: int) -> bytes:
     """A PONG frame: the ping's host time echoed and the robot's receive time; time_us = send time."""
-    return _core.encode_pong(_u32(seq, "seq"), _u64(time_us, "time_us"), _u64(host_send_us, "host_send_us"),
-                             _u64(robot_receive_us, "robot_receive_us"))
+    return _core.encode_pong(
+        _u32(seq, "seq"),
+        _u64(time_us, "time_us"),
+        _u64(host_send_us, "host_send_us"),
+        _u64(robot_receive_us, "robot_receive_us"),
+    )
 
 
 class CommandGuard:
@@ -369,7 +443,9 @@ class CommandGuard:
 
     def check(self, message: Union[DiscreteCommand, VelocityCommand, Heartbeat]) -> str:
         if not isinstance(message, (DiscreteCommand, VelocityCommand, Heartbeat)):
-            raise TypeError(f"message must be a DiscreteCommand, VelocityCommand or Heartbeat, got {type(message).__name__}")
+            raise TypeError(
+                f"message must be a DiscreteCommand, VelocityCommand or Heartbeat, got {type(message).__name__}"
+            )
         return ACK_RESULTS[self._g.check(_TYPE_OF[type(message)], message.seq, message.payload)]
 
     @property

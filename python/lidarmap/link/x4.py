@@ -11,6 +11,7 @@ returns metres and radians.
 ...     if packet.zero: print("new revolution at", packet.scan_rate, "Hz")
 ...     use(packet.angles, packet.ranges)
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

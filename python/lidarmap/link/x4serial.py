@@ -9,6 +9,7 @@ opened (never before the previous read's last sample, so times keep increasing).
 >>> with X4Serial("/dev/ttyUSB0", record="x4.lmlog") as lidar:
 ...     chunk = lidar.poll(0.5)     # a lidarmap.Recording with a lidar stream
 """
+
 from __future__ import annotations
 
 import threading
@@ -36,8 +37,9 @@ def open_serial(port: str, baudrate: int = X4_BAUD):
     try:
         import serial
     except ImportError:
-        raise ImportError("reading an X4 from a serial port needs pyserial: pip install 'lidarmap[serial]' "
-                          "(or pip install pyserial)") from None
+        raise ImportError(
+            "reading an X4 from a serial port needs pyserial: pip install 'lidarmap[serial]' (or pip install pyserial)"
+        ) from None
     return serial.Serial(port, baudrate, timeout=_READ_TIMEOUT)
 
 
@@ -53,13 +55,25 @@ class X4Serial:
     sample_rate : the X4's ranging rate, samples/s, for the time stamps.
     """
 
-    def __init__(self, port: str, *, baudrate: int = X4_BAUD, record: Union[None, str, Path] = None,
-                 overwrite: bool = False, sample_rate: float = 5000.0, meta: Optional[Dict[str, Any]] = None):
+    def __init__(
+        self,
+        port: str,
+        *,
+        baudrate: int = X4_BAUD,
+        record: Union[None, str, Path] = None,
+        overwrite: bool = False,
+        sample_rate: float = 5000.0,
+        meta: Optional[Dict[str, Any]] = None,
+    ):
         self._interval = 1.0 / positive(sample_rate, "sample_rate", "samples/s")
         self._serial = open_serial(port, baudrate)
-        self.meta: Dict[str, Any] = {"source": "lidarmap.link.x4serial", "port": str(port), "baudrate": baudrate,
-                                     "time_base": "arrival, s of the host's monotonic clock since the port opened",
-                                     **dict(meta or {})}
+        self.meta: Dict[str, Any] = {
+            "source": "lidarmap.link.x4serial",
+            "port": str(port),
+            "baudrate": baudrate,
+            "time_base": "arrival, s of the host's monotonic clock since the port opened",
+            **dict(meta or {}),
+        }
         self._box = Outbox(record, self.meta, overwrite, clock=lambda: time.monotonic() - self._t0)
         self._decoder = X4Decoder()
         self._t0 = time.monotonic()
@@ -114,8 +128,12 @@ class X4Serial:
     def stats(self) -> Dict[str, Any]:
         """Bytes, packets, samples, zero packets, checksum errors and dropped bytes."""
         with self._box.lock:
-            return {**self._counts, "checksum_errors": self._decoder.checksum_errors,
-                    "dropped_bytes": self._decoder.dropped_bytes, "scan_rate": self.scan_rate}
+            return {
+                **self._counts,
+                "checksum_errors": self._decoder.checksum_errors,
+                "dropped_bytes": self._decoder.dropped_bytes,
+                "scan_rate": self.scan_rate,
+            }
 
     def close(self) -> None:
         """Stop the X4's scan, close the port and the log (idempotent)."""

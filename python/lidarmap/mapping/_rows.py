@@ -1,5 +1,6 @@
 """A growing table of float64 rows in one NumPy buffer (amortised doubling): a trajectory
 of N poses costs 8 * width * N bytes, not a Python list per row."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,6 +6,7 @@ default counter-clockwise -- and hands out every complete revolution, each sampl
 its time. :func:`deskew` moves each point of a revolution into the sensor frame at the
 revolution's end with a constant velocity (the motion during the revolution).
 """
+
 from __future__ import annotations
 
 import math

@@ -1,5 +1,6 @@
 """Map a ROS bag: :func:`lidarmap.io.rosbag.read_rosbag`'s Recording fed to the Mapper in
 chunks as a native recording is, with the bag's wheel odometry as velocities."""
+
 from __future__ import annotations
 
 import time
@@ -23,8 +24,12 @@ def feed_bag(mapper: Mapper, bag, *, chunk: float = 1.0, progress: bool = False)
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=float(t_end), unit="s", desc="mapping",
-                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+        bar = tqdm(
+            total=float(t_end),
+            unit="s",
+            desc="mapping",
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
+        )
     for a, b in zip(edges[:-1], edges[1:]):
         if mapper.config.robot.odometry:
             v = vel[(vel[:, 0] >= a) & (vel[:, 0] < b)]
@@ -51,6 +56,15 @@ def replay_bag(path, *, config: Optional[MapperConfig] = None, progress: bool = 
     feed_bag(mapper, bag, progress=progress)
     mapper.close_loops()
     rec = bag.recording
-    return MappingRun(mapper, _truth_of(rec), {"format": "rosbag", "duration_s": rec.duration, "read_s": read_s,
-                                               "wall_s": time.perf_counter() - t0, "bag": bag.info,
-                                               "recording": rec})
+    return MappingRun(
+        mapper,
+        _truth_of(rec),
+        {
+            "format": "rosbag",
+            "duration_s": rec.duration,
+            "read_s": read_s,
+            "wall_s": time.perf_counter() - t0,
+            "bag": bag.info,
+            "recording": rec,
+        },
+    )

@@ -17,6 +17,7 @@ rebuilt from the views casts each cell's rays -- as many as revolutions hit it, 
 keep their weight in the log-odds sum -- from the view's origin, which lies within
 ``view_distance`` of where each of its revolutions really was.
 """
+
 from __future__ import annotations
 
 import math

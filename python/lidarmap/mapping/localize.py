@@ -10,6 +10,7 @@ matched over the whole map, every heading, with the branch-and-bound correlative
 (:meth:`feed`, :meth:`add_scan`); :attr:`located` says whether it has found itself and
 :attr:`corrected` is the trajectory in the map's frame.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -83,8 +84,15 @@ class Localizer(ContinuedMapper):
         search matches.
     """
 
-    def __init__(self, session: Union[str, Path], *, start=None, config: Optional[MapperConfig] = None,
-                 min_score: float = 0.6, gather: float = 1.5):
+    def __init__(
+        self,
+        session: Union[str, Path],
+        *,
+        start=None,
+        config: Optional[MapperConfig] = None,
+        min_score: float = 0.6,
+        gather: float = 1.5,
+    ):
         p = Path(session)
         if p.is_dir():
             p = p / SESSION_FILE
@@ -127,8 +135,9 @@ class Localizer(ContinuedMapper):
             if t - self._seen_since < self.gather or sum(len(p) for p in self._seen) < self.config.scan.min_points:
                 return False
             here = np.linalg.inv(pose_to_matrix(self.ekf.x))
-            scan = _core.voxel_downsample(_core.transform_points(here, np.ascontiguousarray(np.concatenate(self._seen))),
-                                          self.config.icp.voxel)
+            scan = _core.voxel_downsample(
+                _core.transform_points(here, np.ascontiguousarray(np.concatenate(self._seen))), self.config.icp.voxel
+            )
             self.global_searches += 1
             r = self._global.match(scan, self._centre, self._half, np.pi, min_score=self.min_score)
             if not r.found:

@@ -18,6 +18,7 @@ kernel on the loop edges, so that a wrong closure in a repetitive corridor canno
 the graph. The search is repeated from the optimised poses, which brings more places
 within reach.
 """
+
 from __future__ import annotations
 
 import math
@@ -98,8 +99,11 @@ class _Submaps:
         """(coarse, fine) IcpMatchers of submap j, or None."""
         if j not in self._icp:
             sub = self.points(j)
-            self._icp[j] = None if sub is None else (IcpMatcher(_core.voxel_downsample(sub, self.cfg.coarse_voxel)),
-                                                     IcpMatcher(sub))
+            self._icp[j] = (
+                None
+                if sub is None
+                else (IcpMatcher(_core.voxel_downsample(sub, self.cfg.coarse_voxel)), IcpMatcher(sub))
+            )
         return self._icp[j]
 
     def field(self, j: int):
@@ -185,8 +189,9 @@ def _find_closures(poses: np.ndarray, scans: List[np.ndarray], cfg, known) -> Li
     return out
 
 
-def _local_closures(k: int, near, poses: np.ndarray, scans: List[np.ndarray], cfg, known, submaps: "_Submaps",
-                    out) -> bool:
+def _local_closures(
+    k: int, near, poses: np.ndarray, scans: List[np.ndarray], cfg, known, submaps: "_Submaps", out
+) -> bool:
     """ICP of keyframe k against the nearest old keyframe of each earlier visit among
     ``near``; appends the closures to ``out`` and says whether there was one."""
     near = sorted(near)
@@ -198,7 +203,7 @@ def _local_closures(k: int, near, poses: np.ndarray, scans: List[np.ndarray], cf
         run.append(j)
     visits.append(run)
     found = False
-    for run in visits[-cfg.max_visits:]:
+    for run in visits[-cfg.max_visits :]:
         j = min(run, key=lambda m: float(np.hypot(*(poses[m, :2] - poses[k, :2]))))
         if (j, k) in known:
             continue
@@ -264,8 +269,16 @@ def _global_closure(k: int, poses: np.ndarray, scans: List[np.ndarray], cfg, kno
 def _verify(k: int, j: int, start, scan: np.ndarray, fine_m, cfg):
     """ICP from a correlative pose; the closure when it explains the scan tightly and
     constrains every direction (as :func:`_align`'s fine stage), else None."""
-    fine = fine_m.align(scan, init=pose_to_matrix(start), max_distance=cfg.max_distance, max_iterations=50,
-                        tolerance=1e-6, method="point_to_line", kernel="cauchy", kernel_scale=0.3 * cfg.max_distance)
+    fine = fine_m.align(
+        scan,
+        init=pose_to_matrix(start),
+        max_distance=cfg.max_distance,
+        max_iterations=50,
+        tolerance=1e-6,
+        method="point_to_line",
+        kernel="cauchy",
+        kernel_scale=0.3 * cfg.max_distance,
+    )
     if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
         return None
     rel = _pose_of(fine.matrix)
@@ -282,13 +295,28 @@ def _verify(k: int, j: int, start, scan: np.ndarray, fine_m, cfg):
 def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
     coarse_m, fine_m = matchers
     init = pose_to_matrix(_between(poses[j], poses[k]))
-    coarse = coarse_m.align(_core.voxel_downsample(scan, cfg.coarse_voxel), init=init, max_distance=cfg.coarse_distance,
-                            max_iterations=40, tolerance=1e-5, method="point_to_point", kernel="cauchy",
-                            kernel_scale=0.5 * cfg.coarse_distance)
+    coarse = coarse_m.align(
+        _core.voxel_downsample(scan, cfg.coarse_voxel),
+        init=init,
+        max_distance=cfg.coarse_distance,
+        max_iterations=40,
+        tolerance=1e-5,
+        method="point_to_point",
+        kernel="cauchy",
+        kernel_scale=0.5 * cfg.coarse_distance,
+    )
     if coarse.correspondences < 10 or coarse.fitness < cfg.min_fitness:
         return None  # within the wide gate too little of the scan meets the submap: no overlap
-    fine = fine_m.align(scan, init=coarse.matrix, max_distance=cfg.max_distance, max_iterations=50, tolerance=1e-6,
-                        method="point_to_line", kernel="cauchy", kernel_scale=0.3 * cfg.max_distance)
+    fine = fine_m.align(
+        scan,
+        init=coarse.matrix,
+        max_distance=cfg.max_distance,
+        max_iterations=50,
+        tolerance=1e-6,
+        method="point_to_line",
+        kernel="cauchy",
+        kernel_scale=0.3 * cfg.max_distance,
+    )
     if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
         return None
     rel = _pose_of(fine.matrix)
@@ -321,9 +349,14 @@ def optimise(poses: np.ndarray, closures: Sequence[LoopClosure], cfg) -> Tuple[n
     seq_info = np.array([sequential_information(z, cfg) for z in seq_z]).reshape(-1, 3, 3)
     g.add_edges(seq_i, seq_i + 1, seq_z, seq_info)
     if closures:
-        g.add_edges(np.array([c.old for c in closures]), np.array([c.new for c in closures]),
-                    np.array([c.relative for c in closures]), np.array([loop_information(c, cfg) for c in closures]),
-                    kernel=cfg.kernel, kernel_scale=cfg.kernel_scale)
+        g.add_edges(
+            np.array([c.old for c in closures]),
+            np.array([c.new for c in closures]),
+            np.array([c.relative for c in closures]),
+            np.array([loop_information(c, cfg) for c in closures]),
+            kernel=cfg.kernel,
+            kernel_scale=cfg.kernel_scale,
+        )
     res = g.optimize(max_iterations=cfg.max_iterations)
     return g.poses, float(res.initial_chi2), float(res.final_chi2)
 

@@ -33,6 +33,7 @@ The "predicted" trajectory is the dead reckoning of the control input alone (the
 black dashed line); the "corrected" one is the EKF's (green dashed); the "optimized" one is
 the corrected one after loop closure.
 """
+
 from __future__ import annotations
 
 import math
@@ -110,10 +111,12 @@ class MapperStats:
     def health(self) -> str:
         """One line: aligned %, why scans were refused, filter restarts, closures."""
         why = ", ".join(f"{v} {k}" for k, v in sorted(self.rejections.items(), key=lambda kv: -kv[1]))
-        return (f"{100.0 * self.aligned_fraction:.1f} % of scans aligned; refused: {why or 'none'}; "
-                f"{self.too_few_points} with too few returns ({self.merged_aligned} of them aligned with the next); "
-                f"{self.relocalisations} filter restarts, "
-                f"{self.correlative_attempts} correlative searches, {self.loop_closures} loop closures")
+        return (
+            f"{100.0 * self.aligned_fraction:.1f} % of scans aligned; refused: {why or 'none'}; "
+            f"{self.too_few_points} with too few returns ({self.merged_aligned} of them aligned with the next); "
+            f"{self.relocalisations} filter restarts, "
+            f"{self.correlative_attempts} correlative searches, {self.loop_closures} loop closures"
+        )
 
 
 class Mapper:
@@ -170,9 +173,16 @@ class Mapper:
 
     def _new_grid(self) -> OccupancyGrid:
         g = self.config.grid
-        return OccupancyGrid(g.size, g.resolution, p_occ=g.p_occ, p_free=g.p_free, clamp=g.clamp,
-                             growable=g.growable, max_size=g.max_size,
-                             center=self.start[:2] if g.growable else (0.0, 0.0))
+        return OccupancyGrid(
+            g.size,
+            g.resolution,
+            p_occ=g.p_occ,
+            p_free=g.p_free,
+            clamp=g.clamp,
+            growable=g.growable,
+            max_size=g.max_size,
+            center=self.start[:2] if g.growable else (0.0, 0.0),
+        )
 
     # ------------------------------------------------------------------ results
     @property
@@ -281,8 +291,12 @@ class Mapper:
         elif t_end > self._t:
             self.motion.advance(self._t, t_end, self._predict)
             self._t = t_end
-        pts, kept = _core.polar_to_cartesian(np.ascontiguousarray(rev.range), np.ascontiguousarray(rev.angle),
-                                             self.config.scan.min_range, self.config.scan.max_range)
+        pts, kept = _core.polar_to_cartesian(
+            np.ascontiguousarray(rev.range),
+            np.ascontiguousarray(rev.angle),
+            self.config.scan.min_range,
+            self.config.scan.max_range,
+        )
         self._process(pts, rev.t[kept.astype(np.intp)], t_end)
         return 1
 
@@ -322,11 +336,14 @@ class Mapper:
         together with the next revolutions once there are enough points (at most MAX_HELD
         revolutions; the accumulation of Hess et al. 2016)."""
         c = self.config
-        held = self._held + ([_core.transform_points(pose_to_matrix(self.ekf.x), np.ascontiguousarray(pts))]
-                             if len(pts) else [])
+        held = self._held + (
+            [_core.transform_points(pose_to_matrix(self.ekf.x), np.ascontiguousarray(pts))] if len(pts) else []
+        )
         merged = pts
         if len(held) > 1:
-            merged = _core.transform_points(pose_to_matrix(inverse(self.ekf.x)), np.ascontiguousarray(np.concatenate(held)))
+            merged = _core.transform_points(
+                pose_to_matrix(inverse(self.ekf.x)), np.ascontiguousarray(np.concatenate(held))
+            )
         if len(merged) < c.scan.min_points and len(held) < MAX_HELD:
             self._held = held
             return False
@@ -344,8 +361,14 @@ class Mapper:
         scan a keyframe when the robot has moved on."""
         trusted = False
         if not self.local_map.empty:
-            m = self.matcher.match(pts, self.local_map, self.ekf.x, self._constant_velocity_pose(t), self.ekf.P,
-                                   lost=self._failures >= LOST_AFTER and self._failures % LOST_AFTER == 0)
+            m = self.matcher.match(
+                pts,
+                self.local_map,
+                self.ekf.x,
+                self._constant_velocity_pose(t),
+                self.ekf.P,
+                lost=self._failures >= LOST_AFTER and self._failures % LOST_AFTER == 0,
+            )
             self.stats.recovery_attempts += m.attempts
             self.stats.correlative_attempts += m.correlative
             self._failures = 0 if m.ok else self._failures + 1
@@ -518,8 +541,15 @@ class Mapper:
 
         return load_session(path, config)
 
-    def save(self, out_dir: Union[str, Path], *, groundtruth: Optional[np.ndarray] = None, title: str = "",
-             dpi: int = 120, size=None) -> Dict[str, Path]:
+    def save(
+        self,
+        out_dir: Union[str, Path],
+        *,
+        groundtruth: Optional[np.ndarray] = None,
+        title: str = "",
+        dpi: int = 120,
+        size=None,
+    ) -> Dict[str, Path]:
         """Write the map and trajectories to ``out_dir`` (:func:`lidarmap.io.outputs.save_run`).
 
         Files: map.pgm + map.yaml (ROS map_server), map.png (the thesis's style),
@@ -530,6 +560,10 @@ class Mapper:
         """
         from ..io.outputs import save_run
 
-        trajectories = {"predicted": self.predicted, "corrected": self.corrected, "optimized": self._optimized,
-                        "groundtruth": groundtruth}
+        trajectories = {
+            "predicted": self.predicted,
+            "corrected": self.corrected,
+            "optimized": self._optimized,
+            "groundtruth": groundtruth,
+        }
         return save_run(out_dir, self.grid, trajectories, self.config, title=title, dpi=dpi, size=size)

@@ -21,6 +21,7 @@ nothing along a corridor. ICP's own convergence flag is not used: against a dens
 it can keep trading a few correspondences at sub-millimetre steps until max_iterations, at a
 perfectly good pose.
 """
+
 from __future__ import annotations
 
 import math
@@ -38,8 +39,8 @@ from ..core.se2 import _between, _compose, _pose_of, pose_to_matrix
 __all__ = ["LocalMap", "Match", "ScanMatcher", "CORRELATIVE_RESOLUTION", "CORRELATIVE_MAX_WINDOW", "LOST_AFTER"]
 
 CORRELATIVE_RESOLUTION = 0.05  # m, cells of the local map's likelihood field
-CORRELATIVE_MAX_WINDOW = 2.0   # m, the widest correlative search around the prediction
-LOST_AFTER = 3                 # scans in a row without an acceptable alignment: lost
+CORRELATIVE_MAX_WINDOW = 2.0  # m, the widest correlative search around the prediction
+LOST_AFTER = 3  # scans in a row without an acceptable alignment: lost
 
 
 class LocalMap:
@@ -112,8 +113,16 @@ class ScanMatcher:
     def icp(self, source: np.ndarray, matcher: IcpMatcher, init) -> IcpResult:
         """ICP with the configured method, gate, kernel and iterations."""
         i = self.cfg
-        return matcher.align(source, init=init, max_distance=i.max_distance, max_iterations=i.max_iterations,
-                             tolerance=i.tolerance, method=i.method, kernel=i.kernel, kernel_scale=i.kernel_scale)
+        return matcher.align(
+            source,
+            init=init,
+            max_distance=i.max_distance,
+            max_iterations=i.max_iterations,
+            tolerance=i.tolerance,
+            method=i.method,
+            kernel=i.kernel,
+            kernel_scale=i.kernel_scale,
+        )
 
     def judge(self, r: IcpResult, start: Optional[np.ndarray] = None) -> str:
         """Why alignment ``r`` is not acceptable ("" when it is): "no overlap" (no
@@ -137,8 +146,9 @@ class ScanMatcher:
         ``max_shift`` m or ``max_turn`` rad from it (see :meth:`judge`)."""
         return not self.judge(r, start)
 
-    def match(self, pts: np.ndarray, local: LocalMap, pred: np.ndarray, cv: Optional[np.ndarray],
-              P: np.ndarray, lost: bool) -> Match:
+    def match(
+        self, pts: np.ndarray, local: LocalMap, pred: np.ndarray, cv: Optional[np.ndarray], P: np.ndarray, lost: bool
+    ) -> Match:
         """Align ``pts`` (sensor frame) to ``local`` from the prediction ``pred`` (covariance
         ``P``), with the constant-velocity pose ``cv`` (or None) as another start; ``lost``
         lets the correlative search widen."""
@@ -170,8 +180,9 @@ class ScanMatcher:
         if _better(r, not why, out.result, out.ok, self.cfg.recover_margin):
             out.result, out.why, out.recovered = r, why, True
 
-    def _correlative(self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray,
-                     lost: bool) -> None:
+    def _correlative(
+        self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray, lost: bool
+    ) -> None:
         """The correlative search over the 3-sigma window of ``P`` (at least 0.25 m and 0.1
         rad), doubled while lost and nothing acceptable was found."""
         if len(pts) < 3:

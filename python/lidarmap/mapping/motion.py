@@ -10,6 +10,7 @@ The extra noise of the constant-velocity guess of a scan-only run (beyond Q dt) 
 odometry motion model of Thrun, Burgard and Fox (2005, sec. 5.4):
 :func:`increment_sigmas`.
 """
+
 from __future__ import annotations
 
 import math
@@ -81,8 +82,13 @@ class MotionInput:
         if self.have_encoders:
             return
         rc = self.robot
-        table = {0: (0.0, 0.0), 1: (rc.forward_speed, 0.0), 2: (-rc.forward_speed, 0.0),
-                 3: (0.0, rc.turn_rate), 4: (0.0, -rc.turn_rate)}
+        table = {
+            0: (0.0, 0.0),
+            1: (rc.forward_speed, 0.0),
+            2: (-rc.forward_speed, 0.0),
+            3: (0.0, rc.turn_rate),
+            4: (0.0, -rc.turn_rate),
+        }
         for t, code, v, w in zip(cmds.t, cmds.code, cmds.v, cmds.omega):
             if int(code) == VELOCITY_COMMAND or (v != 0.0 or w != 0.0):
                 vv, ww = float(v), float(w)
@@ -116,8 +122,12 @@ class MotionInput:
             return
         dt = np.diff(t)
         ok = dt > 0
-        speeds = [wheel_linear_speed(wheel_angular_speed(rpm_from_pulses(np.diff(c)[ok], dt[ok], rc.encoder_slots)),
-                                     rc.wheel_radius) for c in (left, right)]
+        speeds = [
+            wheel_linear_speed(
+                wheel_angular_speed(rpm_from_pulses(np.diff(c)[ok], dt[ok], rc.encoder_slots)), rc.wheel_radius
+            )
+            for c in (left, right)
+        ]
         v, w = body_velocity(speeds[0], speeds[1], rc.track)
         for t0, t1, vv, ww in zip(t[:-1][ok], t[1:][ok], v, w):
             self.intervals.append((float(t0), float(t1), float(vv), float(ww)))

@@ -3,6 +3,7 @@
 Encoder pulses become wheel speeds through eqs. 10-12, wheel speeds become the body's
 linear and angular speed through eqs. 4-5. Every function takes scalars or NumPy arrays.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -81,7 +82,9 @@ def odometry_from_ticks(t, left, right, *, slots: int, radius: float, track: flo
     if int(slots) != slots or slots < 1:
         raise ValueError(f"slots must be a whole number >= 1, got {slots}")
     speeds = [
-        wheel_linear_speed(wheel_angular_speed(rpm_from_pulses(np.diff(np.asarray(c, dtype=np.float64)), dt, slots)), radius)
+        wheel_linear_speed(
+            wheel_angular_speed(rpm_from_pulses(np.diff(np.asarray(c, dtype=np.float64)), dt, slots)), radius
+        )
         for c in (left, right)
     ]
     v, omega = body_velocity(speeds[0], speeds[1], track)

@@ -4,6 +4,7 @@ Both go through the same :class:`~lidarmap.mapper.Mapper` as live mapping: a rec
 streams are fed in chunks, exactly as a link delivers them; a scan-level log's scans go
 through :meth:`Mapper.add_scan`.
 """
+
 from __future__ import annotations
 
 import gzip
@@ -72,8 +73,11 @@ def feed_recording(mapper: Mapper, rec: Recording, *, chunk: float = 1.0, progre
         try:
             parts = rec.chunks()
         except ValueError as exc:  # a salvaged log lost rows: the chunks cannot be cut again
-            warnings.warn(f"the log's received chunks cannot be used ({exc}): fed in {chunk:g} s pieces",
-                          RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"the log's received chunks cannot be used ({exc}): fed in {chunk:g} s pieces",
+                RuntimeWarning,
+                stacklevel=2,
+            )
     if parts is None:
         t0, t_end = rec.start_time, rec.start_time + rec.duration
         edges = t0 + np.arange(0.0, t_end - t0 + chunk, chunk)
@@ -82,8 +86,12 @@ def feed_recording(mapper: Mapper, rec: Recording, *, chunk: float = 1.0, progre
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=float(rec.duration), unit="s", desc="mapping",
-                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+        bar = tqdm(
+            total=float(rec.duration),
+            unit="s",
+            desc="mapping",
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]",
+        )
     t0 = rec.start_time
     for part in parts:
         mapper.feed(part)
@@ -94,7 +102,9 @@ def feed_recording(mapper: Mapper, rec: Recording, *, chunk: float = 1.0, progre
         bar.close()
 
 
-def run_scenario(name: str, *, config: Optional[MapperConfig] = None, seed: int = 0, progress: bool = False) -> MappingRun:
+def run_scenario(
+    name: str, *, config: Optional[MapperConfig] = None, seed: int = 0, progress: bool = False
+) -> MappingRun:
     """Simulate scenario ``name`` (see :func:`lidarmap.sim.load_scenario`) and map it."""
     from ..sim import load_scenario
 
@@ -111,8 +121,11 @@ def adapt_to_sensor(config: MapperConfig, sensor) -> MapperConfig:
     of at least 5 cm cells, so that either preset can map a building-sized log."""
     import dataclasses
 
-    scan = dataclasses.replace(config.scan, min_range=max(config.scan.min_range if config.preset_name != "thesis" else 0.0, sensor.min_range),
-                               max_range=float(sensor.max_range))
+    scan = dataclasses.replace(
+        config.scan,
+        min_range=max(config.scan.min_range if config.preset_name != "thesis" else 0.0, sensor.min_range),
+        max_range=float(sensor.max_range),
+    )
     grid = dataclasses.replace(config.grid, growable=True, resolution=max(config.grid.resolution, 0.05))
     return dataclasses.replace(config, scan=scan, grid=grid)
 
@@ -126,10 +139,18 @@ def _mapper(start, cfg: MapperConfig, session, config_given: bool) -> Mapper:
     return load_session(session, cfg if config_given else None)
 
 
-def replay(path: Union[str, Path], *, config: Optional[MapperConfig] = None, format: Optional[str] = None,
-           adapt: bool = True, max_scans: Optional[int] = None, progress: bool = False,
-           scan_period: Optional[float] = None, topics: Optional[Dict[str, Optional[str]]] = None,
-           continue_from: Union[None, str, Path] = None) -> MappingRun:
+def replay(
+    path: Union[str, Path],
+    *,
+    config: Optional[MapperConfig] = None,
+    format: Optional[str] = None,
+    adapt: bool = True,
+    max_scans: Optional[int] = None,
+    progress: bool = False,
+    scan_period: Optional[float] = None,
+    topics: Optional[Dict[str, Optional[str]]] = None,
+    continue_from: Union[None, str, Path] = None,
+) -> MappingRun:
     """Map a recorded log: lidarmap's own (sample streams) or any :mod:`lidarmap.io` format.
 
     ``adapt``: for scan-level logs, take the range limits from the log's sensor and use a
@@ -179,12 +200,14 @@ def _replay_recording(p: Path, cfg: MapperConfig, continue_from, config_given: b
     mapper = _mapper(rec.meta.get("start", (0.0, 0.0, 0.0)), cfg, continue_from, config_given)
     feed_recording(mapper, rec, progress=progress)
     mapper.close_loops()
-    return MappingRun(mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration,
-                                               "wall_s": time.perf_counter() - t0})
+    return MappingRun(
+        mapper, _truth_of(rec), {"format": "lidarmap", "duration_s": rec.duration, "wall_s": time.perf_counter() - t0}
+    )
 
 
-def _replay_scans(p: Path, cfg: MapperConfig, format, adapt, max_scans, progress, scan_period, continue_from,
-                  config_given: bool) -> MappingRun:
+def _replay_scans(
+    p: Path, cfg: MapperConfig, format, adapt, max_scans, progress, scan_period, continue_from, config_given: bool
+) -> MappingRun:
     """:func:`replay` of a scan-level log (:mod:`lidarmap.io`), its stamps checked first."""
     import time
     import warnings
@@ -211,8 +234,10 @@ def _replay_scans(p: Path, cfg: MapperConfig, format, adapt, max_scans, progress
         it = tqdm(it, unit="scan", desc="mapping")
     clock = scan_clock(log.times[:n], period=scan_period)
     if not clock.trusted:
-        warnings.warn(f"{p}: scan stamps unusable ({clock.reason}): scans timed from their order, "
-                      f"{clock.period:g} s apart; real-time figures are nominal")
+        warnings.warn(
+            f"{p}: scan stamps unusable ({clock.reason}): scans timed from their order, "
+            f"{clock.period:g} s apart; real-time figures are nominal"
+        )
     elif clock.held:
         # A few logs (Intel) hold scans stamped before their predecessor: they are mapped at
         # the previous time (no prediction), counted and reported.
@@ -226,7 +251,15 @@ def _replay_scans(p: Path, cfg: MapperConfig, format, adapt, max_scans, progress
     gt = None
     if log.reference_poses is not None:
         gt = np.column_stack([clock.times, log.reference_poses[:n]])
-    info = {"format": log.format, "scans": n, "backward_times": clock.held, "clock": clock,
-            "duration_s": float(clock.times[-1] - clock.times[0]) if n else 0.0,
-            "read_s": read_s, "loops_s": loops_s, "wall_s": time.perf_counter() - t0, "log": log}
+    info = {
+        "format": log.format,
+        "scans": n,
+        "backward_times": clock.held,
+        "clock": clock,
+        "duration_s": float(clock.times[-1] - clock.times[0]) if n else 0.0,
+        "read_s": read_s,
+        "loops_s": loops_s,
+        "wall_s": time.perf_counter() - t0,
+        "log": log,
+    }
     return MappingRun(mapper, gt, info)

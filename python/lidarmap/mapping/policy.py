@@ -9,6 +9,7 @@
   scan fits the map far outside the gate around the prediction: the prediction was wrong
   (an odometry jump), and a Kalman update would average the two.
 """
+
 from __future__ import annotations
 
 import math
@@ -89,7 +90,9 @@ class FilterPolicy:
             z = np.array([z[0], z[1], heading])
         # z and R are float64 arrays made here (R symmetric with a positive floor): the
         # filter's unchecked update; the core still refuses an R it cannot invert.
-        self.nis.append((t, self.ekf._update_pose(np.asarray(z, dtype=np.float64), np.asarray(R, dtype=np.float64)), 3.0))
+        self.nis.append(
+            (t, self.ekf._update_pose(np.asarray(z, dtype=np.float64), np.asarray(R, dtype=np.float64)), 3.0)
+        )
         if e.gyro_variance is not None and e.heading_from == "icp+gyro" and heading is not None:
             self.nis.append((t, self.ekf.update_heading(heading, e.gyro_variance), 1.0))
             self.gyro_updates += 1

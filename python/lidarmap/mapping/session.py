@@ -20,6 +20,7 @@ old part and the new.
 >>> len(later.corrected) == len(first.corrected)
 True
 """
+
 from __future__ import annotations
 
 import io
@@ -71,12 +72,16 @@ def save_session(mapper: Mapper, out: Union[str, Path]) -> Path:
         view_keyframe.append(int(k))
     before = list(kfs.before_first())
     arrays = {
-        "predicted": mapper.predicted, "corrected": mapper.corrected, "covariances": mapper.covariances.reshape(-1, 9),
+        "predicted": mapper.predicted,
+        "corrected": mapper.corrected,
+        "covariances": mapper.covariances.reshape(-1, 9),
         "optimized": mapper.optimized if mapper.optimized is not None else np.empty((0, 4)),
-        "keyframe_revolutions": np.asarray(kfs.revolutions, dtype=np.int64), "keyframe_poses": poses,
+        "keyframe_revolutions": np.asarray(kfs.revolutions, dtype=np.int64),
+        "keyframe_poses": poses,
         **_ragged("keyframe_scans", scans),
         "view_poses": np.asarray(view_poses, dtype=np.float64).reshape(-1, 3),
-        "view_keyframe": np.asarray(view_keyframe, dtype=np.int64), **_ragged("view_points", view_points),
+        "view_keyframe": np.asarray(view_keyframe, dtype=np.int64),
+        **_ragged("view_points", view_points),
         "before_revolutions": np.asarray([r for r, _ in before], dtype=np.int64),
         **_ragged("before_points", [pts for _, pts in before]),
     }
@@ -98,7 +103,7 @@ def _ragged(name: str, parts) -> dict:
 
 def _unragged(data, name: str):
     pts, off = data[name], data[name + "_offsets"]
-    return [pts[off[k]:off[k + 1]] for k in range(len(off) - 1)]
+    return [pts[off[k] : off[k + 1]] for k in range(len(off) - 1)]
 
 
 def _read(path: Path):
@@ -150,13 +155,13 @@ def load_session(path: Union[str, Path], config: Optional[MapperConfig] = None) 
 
         config = MapperConfig.from_dict(yaml.safe_load(head["config"]), where=f"{p}: config")
     corrected, optimized = d["corrected"], d["optimized"]
-    last = (optimized if len(optimized) else corrected)
+    last = optimized if len(optimized) else corrected
     start = last[-1, 1:] if len(last) else np.zeros(3)
     m = ContinuedMapper(config, start=start)
     m.ekf.reset(start, np.asarray(head["ekf_P"], dtype=np.float64))
     for row in d["predicted"]:
         m._predicted.append(row)
-    for row in (optimized if len(optimized) else corrected):
+    for row in optimized if len(optimized) else corrected:
         m._corrected.append(row)
     for row in d["covariances"]:
         m._covariances.append(row)

@@ -8,6 +8,7 @@
 Worlds and scenarios are YAML files (``worlds/`` and ``scenarios/`` beside this module);
 :func:`load_world` and :func:`load_scenario` take a shipped name or a path.
 """
+
 from __future__ import annotations
 
 from .plans import CommandPlan, PlanStep, WaypointPlan

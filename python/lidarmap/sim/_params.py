@@ -1,4 +1,5 @@
 """Checks and (de)serialisation shared by the simulator's parameter dataclasses."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -11,8 +12,18 @@ __all__ = ["check", "params_from_dict"]
 P = TypeVar("P")
 
 
-def check(obj: Any, name: str, unit: str, *, positive: bool = False, low: Optional[float] = None,
-          high: Optional[float] = None, strict: bool = False, integer: bool = False, note: str = "") -> None:
+def check(
+    obj: Any,
+    name: str,
+    unit: str,
+    *,
+    positive: bool = False,
+    low: Optional[float] = None,
+    high: Optional[float] = None,
+    strict: bool = False,
+    integer: bool = False,
+    note: str = "",
+) -> None:
     """Raise TypeError/ValueError naming ``type(obj).name`` unless the attribute is a finite
     real number (a whole number with ``integer``) in the given range. ``low`` is exclusive
     with ``strict``, otherwise inclusive; ``high`` is inclusive; ``positive`` means > 0."""

@@ -28,6 +28,7 @@ keyboard or a live server does. Two kinds:
         hold_start: 1.0       # s standing still before and after
         hold_end: 1.0
 """
+
 from __future__ import annotations
 
 import math
@@ -108,9 +109,15 @@ class CommandPlan:
         return cls(tuple(out))
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"type": "commands", "steps": [
-            {"duration": s.duration, "command": s.code} if s.code is not None
-            else {"duration": s.duration, "velocity": [s.v, s.omega]} for s in self.steps]}
+        return {
+            "type": "commands",
+            "steps": [
+                {"duration": s.duration, "command": s.code}
+                if s.code is not None
+                else {"duration": s.duration, "velocity": [s.v, s.omega]}
+                for s in self.steps
+            ],
+        }
 
 
 class _Path:
@@ -137,7 +144,7 @@ class _Path:
         last = len(self.s) - 1
         i0 = min(max(0, int(np.searchsorted(self.s, s_from, side="right")) - 1), last - 1)
         i1 = max(min(last, int(np.searchsorted(self.s, s_from + window, side="right"))), i0 + 1)
-        a, b = self.points[i0:i1], self.points[i0 + 1:i1 + 1]
+        a, b = self.points[i0:i1], self.points[i0 + 1 : i1 + 1]
         e = b - a
         u = np.clip(((p - a) * e).sum(1) / (e * e).sum(1), 0.0, 1.0)
         j = int(np.argmin(np.hypot(*(a + u[:, None] * e - p).T)))
@@ -175,8 +182,13 @@ class WaypointPlan:
     def __post_init__(self) -> None:
         pts = as_points(self.points, "WaypointPlan.points", allow_empty=False)
         object.__setattr__(self, "points", pts)
-        for name, unit in (("speed", "m/s"), ("lookahead", "m"), ("max_turn_rate", "rad/s"),
-                           ("control_rate", "Hz"), ("goal_tolerance", "m")):
+        for name, unit in (
+            ("speed", "m/s"),
+            ("lookahead", "m"),
+            ("max_turn_rate", "rad/s"),
+            ("control_rate", "Hz"),
+            ("goal_tolerance", "m"),
+        ):
             check(self, name, unit, positive=True)
         check(self, "laps", "", low=1, integer=True)
         check(self, "hold_start", "s", low=0.0)
@@ -219,8 +231,10 @@ class WaypointPlan:
             if s >= path.length - self.goal_tolerance and np.hypot(*(pose[:2] - goal)) <= self.goal_tolerance:
                 break
             if sim.time >= t_end:
-                warnings.warn(f"waypoint plan timed out at t = {sim.time:.1f} s, {path.length - s:.2f} m short "
-                              "of the end", RuntimeWarning)
+                warnings.warn(
+                    f"waypoint plan timed out at t = {sim.time:.1f} s, {path.length - s:.2f} m short of the end",
+                    RuntimeWarning,
+                )
                 break
             v, omega, s = self.control(path, pose, s)
             sim.drive(v, omega)
@@ -231,8 +245,18 @@ class WaypointPlan:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "plan") -> "WaypointPlan":
         kw = {k: v for k, v in data.items() if k != "type"}
-        known = {"points", "speed", "lookahead", "max_turn_rate", "control_rate", "laps", "hold_start", "hold_end",
-                 "goal_tolerance", "timeout"}
+        known = {
+            "points",
+            "speed",
+            "lookahead",
+            "max_turn_rate",
+            "control_rate",
+            "laps",
+            "hold_start",
+            "hold_end",
+            "goal_tolerance",
+            "timeout",
+        }
         if set(kw) - known:
             raise ValueError(f"{where}: unknown keys {sorted(set(kw) - known)}; known: {sorted(known)}")
         if "points" not in kw:
@@ -240,10 +264,19 @@ class WaypointPlan:
         return cls(**kw)
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"type": "waypoints", "points": self.points.tolist(), "speed": self.speed, "lookahead": self.lookahead,
-                "max_turn_rate": self.max_turn_rate, "control_rate": self.control_rate, "laps": self.laps,
-                "hold_start": self.hold_start, "hold_end": self.hold_end, "goal_tolerance": self.goal_tolerance,
-                "timeout": self.timeout}
+        return {
+            "type": "waypoints",
+            "points": self.points.tolist(),
+            "speed": self.speed,
+            "lookahead": self.lookahead,
+            "max_turn_rate": self.max_turn_rate,
+            "control_rate": self.control_rate,
+            "laps": self.laps,
+            "hold_start": self.hold_start,
+            "hold_end": self.hold_end,
+            "goal_tolerance": self.goal_tolerance,
+            "timeout": self.timeout,
+        }
 
 
 def plan_from_dict(data: Mapping[str, Any], where: str = "plan"):

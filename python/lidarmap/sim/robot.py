@@ -20,6 +20,7 @@ v = 120 x 2 pi / 60 x 0.035 = 0.4398 m/s (eqs. 11-12), and turning in place, whe
 -v and +v, omega = 2 v / L = 6.516 rad/s = 373.3 deg/s (eq. 5). The thesis's
 435.48 deg/s was the turn its program applied in a single 1 s step, not the robot's rate.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -216,10 +217,18 @@ class DiffDrive:
     robot's systematic errors (:meth:`RobotErrors.draw`; none if None).
     """
 
-    def __init__(self, params: RobotParams, pose: np.ndarray, rate: float, wheel_noise: np.random.Generator,
-                 errors: "RobotErrors | None" = None):
+    def __init__(
+        self,
+        params: RobotParams,
+        pose: np.ndarray,
+        rate: float,
+        wheel_noise: np.random.Generator,
+        errors: "RobotErrors | None" = None,
+    ):
         self.params = params
-        self.errors = errors if errors is not None else RobotErrors.draw(dataclasses.replace(params, model="ideal"), wheel_noise)
+        self.errors = (
+            errors if errors is not None else RobotErrors.draw(dataclasses.replace(params, model="ideal"), wheel_noise)
+        )
         self.travel = np.zeros(2)
         self.direction = np.ones(2)  # the UNO starts counting forwards
         self.rate = float(rate)

@@ -23,6 +23,7 @@ Example
 >>> run.lidar.range.shape == run.lidar.t.shape
 True
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -101,7 +102,9 @@ class Scenario:
         return rec
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "scenario", base_dir: Optional[Path] = None) -> "Scenario":
+    def from_dict(
+        cls, data: Mapping[str, Any], source: str = "scenario", base_dir: Optional[Path] = None
+    ) -> "Scenario":
         """Build a scenario from the mapping a scenario YAML file holds; a world given as a
         relative path is looked up in ``base_dir`` (the scenario file's folder)."""
         if not isinstance(data, Mapping):

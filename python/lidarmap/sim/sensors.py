@@ -16,6 +16,7 @@
 Each model takes its parameters as a small dataclass whose defaults are the datasheet
 values, and works on whole arrays of samples (no per-sample Python loop).
 """
+
 from __future__ import annotations
 
 import math
@@ -202,8 +203,15 @@ class GyroParams:
             check(self, "bandwidth", "Hz", positive=True)
         check(self, "turn_on_bias_std", "rad/s", low=0.0)
         check(self, "bias_random_walk", "rad/s/sqrt(s)", low=0.0)
-        check(self, "calibration_samples", "", low=1, high=65535, integer=True,
-              note="the ESP32 counts its calibration readings in 16 bits")
+        check(
+            self,
+            "calibration_samples",
+            "",
+            low=1,
+            high=65535,
+            integer=True,
+            note="the ESP32 counts its calibration readings in 16 bits",
+        )
         check(self, "calibration_interval", "s", positive=True)
 
     @property
@@ -240,7 +248,9 @@ class Mpu6050Gyro:
         self.calibration_raw = raw
         #: The ESP32's bias estimate, rad/s: its firmware's own calibration (the mean of the
         #: readings, lidarmap_fw::GyroCalibrator) in this model's sensitivity.
-        self.bias_estimate = float(_core.gyro_calibration_bias_dps(raw) * _core.MPU6050_LSB_PER_DPS / params.sensitivity)
+        self.bias_estimate = float(
+            _core.gyro_calibration_bias_dps(raw) * _core.MPU6050_LSB_PER_DPS / params.sensitivity
+        )
         self._yaw = 0.0
 
     def _walk(self, n: int, dt: float) -> np.ndarray:

@@ -10,6 +10,7 @@ t = n / f) and every random quantity has its own generator, spawned from the see
 in time order. So a run is a function of the seed and of the commands with their times
 alone: cutting it into more or fewer ``advance`` calls gives the same stream, bit for bit.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -57,8 +58,12 @@ class SimParams:
     truth_rate: float = 100.0
 
     def __post_init__(self) -> None:
-        for name, cls in (("robot", RobotParams), ("lidar", LidarParams), ("gyro", GyroParams),
-                          ("encoders", EncoderParams)):
+        for name, cls in (
+            ("robot", RobotParams),
+            ("lidar", LidarParams),
+            ("gyro", GyroParams),
+            ("encoders", EncoderParams),
+        ):
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"SimParams.{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         check(self, "physics_rate", "Hz", positive=True)
@@ -79,8 +84,9 @@ class SimParams:
         models = {"robot": RobotParams, "lidar": LidarParams, "gyro": GyroParams, "encoders": EncoderParams}
         unknown = set(data) - set(models) - {"physics_rate", "truth_rate"}
         if unknown:
-            raise ValueError(f"{where}: unknown keys {sorted(unknown)}; known: "
-                             f"{sorted(models) + ['physics_rate', 'truth_rate']}")
+            raise ValueError(
+                f"{where}: unknown keys {sorted(unknown)}; known: {sorted(models) + ['physics_rate', 'truth_rate']}"
+            )
         kw: Dict[str, Any] = {}
         for name, model in models.items():
             if name in data:
@@ -180,7 +186,9 @@ class Simulator:
     def command(self, code: int) -> None:
         """Apply a thesis command from now on: 0 stop, 1 forward, 2 backward, 3 left, 4 right."""
         if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or int(code) not in DISCRETE_COMMANDS:
-            raise ValueError(f"code must be one of 0 (stop), 1 (forward), 2 (backward), 3 (left), 4 (right); got {code!r}")
+            raise ValueError(
+                f"code must be one of 0 (stop), 1 (forward), 2 (backward), 3 (left), 4 (right); got {code!r}"
+            )
         code = int(code)
         self._drive.set_target(self.params.robot.command_wheel_speeds(code))
         self._record(code, *self.params.robot.command_velocity(code))
@@ -188,8 +196,11 @@ class Simulator:
     def drive(self, v: float, omega: float) -> None:
         """Drive at linear speed ``v`` (m/s) and turn rate ``omega`` (rad/s, counter-clockwise) from now on."""
         for name, value in (("v", v), ("omega", omega)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
-                    or not math.isfinite(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.floating, np.integer))
+                or not math.isfinite(value)
+            ):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         self._drive.set_target(self.params.robot.velocity_wheel_speeds(float(v), float(omega)))
         self._record(VELOCITY_COMMAND, float(v), float(omega))
@@ -207,8 +218,12 @@ class Simulator:
         samples with times in [time before, time after) and the commands given since the
         previous call; its ``meta`` is empty (see :meth:`meta`).
         """
-        if isinstance(duration, bool) or not isinstance(duration, (int, float, np.floating)) \
-                or not math.isfinite(duration) or duration < 0:
+        if (
+            isinstance(duration, bool)
+            or not isinstance(duration, (int, float, np.floating))
+            or not math.isfinite(duration)
+            or duration < 0
+        ):
             raise ValueError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
         p = self.params
         self._goal += float(duration)
@@ -245,7 +260,10 @@ class Simulator:
             "start": self.start.tolist(),
             "params": self.params.to_dict(),
             "gyro_calibration": {"turn_on_bias": self._gyro.turn_on_bias, "bias_estimate": self._gyro.bias_estimate},
-            "robot_errors": {"wheel_radii": list(self.robot_errors.wheel_radii), "turn_track": self.robot_errors.turn_track},
+            "robot_errors": {
+                "wheel_radii": list(self.robot_errors.wheel_radii),
+                "turn_track": self.robot_errors.turn_track,
+            },
             "world": self.world.to_dict(),
         }
 
@@ -307,7 +325,12 @@ class Simulator:
         x, y, th = motion.interp(t)
         step = motion.step_of(t)
         return GroundTruth(
-            t=t, x=x, y=y, theta=wrap_angle(th), v=motion.v[step], omega=motion.omega[step],
+            t=t,
+            x=x,
+            y=y,
+            theta=wrap_angle(th),
+            v=motion.v[step],
+            omega=motion.omega[step],
             wheel_left=np.interp(t, motion.t, motion.wheels[:, 0]),
             wheel_right=np.interp(t, motion.t, motion.wheels[:, 1]),
         )

@@ -4,6 +4,7 @@ A room of line segments seen by an ideal 360 degree range sensor, vectorised in 
 (The virtual robot in :mod:`lidarmap.sim` models the real sensors; this is the plain
 geometry the core's tests and benchmarks need.)
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,7 +18,9 @@ def room_segments(radius: float = 1.0) -> np.ndarray:
     """Segments (K, 4) [x0, y0, x1, y1] in metres of a room about ``2 * radius`` across
     with a nook and a box, so that a scan constrains x, y and heading."""
     r = radius
-    poly = np.array([[-r, -0.7 * r], [r, -0.7 * r], [r, 0.25 * r], [0.75 * r, 0.25 * r], [0.75 * r, 0.7 * r], [-r, 0.7 * r]])
+    poly = np.array(
+        [[-r, -0.7 * r], [r, -0.7 * r], [r, 0.25 * r], [0.75 * r, 0.25 * r], [0.75 * r, 0.7 * r], [-r, 0.7 * r]]
+    )
     segs = [np.r_[poly[i], poly[(i + 1) % len(poly)]] for i in range(len(poly))]
     c, h = np.array([-0.4 * r, 0.15 * r]), 0.08 * r
     box = c + h * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
@@ -55,7 +58,9 @@ def scan(pose, *, n: int = 600, noise: float = 0.0, phase: float = 0.0, segments
     return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
 
 
-def scan_sequence(n_pairs: int, *, n: int = 600, noise: float = 0.01, step=(0.005, 0.03), turn_deg=(0.5, 5.0), seed: int = 0):
+def scan_sequence(
+    n_pairs: int, *, n: int = 600, noise: float = 0.01, step=(0.005, 0.03), turn_deg=(0.5, 5.0), seed: int = 0
+):
     """A robot wandering in the room: ``n_pairs + 1`` scans and the true relative motions.
 
     Each step moves 5-30 mm and turns 0.5-5 degrees (random sign) by default. Returns

@@ -24,6 +24,7 @@ Shapes (all lengths in m, angles in rad; ``angle_deg`` may be given instead of `
 ``name`` is optional; named rectangles are the world's landmarks (the thesis's boards):
 :meth:`World.landmark_midpoints` gives the midpoint of the long face nearest a point.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -169,8 +170,9 @@ class World:
     name, description : free text.
     """
 
-    def __init__(self, obstacles: Sequence[Obstacle], floor: Optional[Rectangle] = None, *, name: str = "",
-                 description: str = ""):
+    def __init__(
+        self, obstacles: Sequence[Obstacle], floor: Optional[Rectangle] = None, *, name: str = "", description: str = ""
+    ):
         self.name = name
         self.description = description
         self.obstacles: Tuple[Obstacle, ...] = tuple(obstacles)
@@ -182,9 +184,11 @@ class World:
         segs = [o.segments for o in self.obstacles]
         self.segments = np.ascontiguousarray(np.concatenate(segs) if segs else np.empty((0, 4)))
         #: For each segment, the index of the obstacle it belongs to.
-        self.segment_owner = np.concatenate(
-            [np.full(len(o.segments), i, dtype=np.intp) for i, o in enumerate(self.obstacles)]
-        ) if segs else np.empty(0, dtype=np.intp)
+        self.segment_owner = (
+            np.concatenate([np.full(len(o.segments), i, dtype=np.intp) for i, o in enumerate(self.obstacles)])
+            if segs
+            else np.empty(0, dtype=np.intp)
+        )
         self._caster = _core.RayCaster(self.segments, 0.0)
 
     # -- construction ------------------------------------------------------------------
@@ -200,8 +204,12 @@ class World:
         if not isinstance(obstacles, list):
             raise ValueError(f"{source}: obstacles must be a list")
         floor = _rectangle(data["floor"], f"{source}: floor") if data.get("floor") is not None else None
-        return cls([Obstacle.from_spec(o, f"{source}: obstacle {i}") for i, o in enumerate(obstacles)], floor,
-                   name=str(data.get("name", "")), description=str(data.get("description", "")))
+        return cls(
+            [Obstacle.from_spec(o, f"{source}: obstacle {i}") for i, o in enumerate(obstacles)],
+            floor,
+            name=str(data.get("name", "")),
+            description=str(data.get("description", "")),
+        )
 
     def to_dict(self) -> Dict[str, Any]:
         """The mapping :meth:`from_dict` reads back (JSON- and YAML-compatible)."""
@@ -259,9 +267,9 @@ class World:
         e = b - a
         best = np.full(len(pts), np.inf)
         for i in range(0, len(pts), 4096):  # bounded memory: 4096 points x all segments at a time
-            d = pts[i:i + 4096, None, :] - a[None]
+            d = pts[i : i + 4096, None, :] - a[None]
             s = np.clip((d * e).sum(-1) / (e * e).sum(-1), 0.0, 1.0)
-            best[i:i + 4096] = np.hypot(*(d - s[..., None] * e).transpose(2, 0, 1)).min(axis=1)
+            best[i : i + 4096] = np.hypot(*(d - s[..., None] * e).transpose(2, 0, 1)).min(axis=1)
         return best
 
     @property

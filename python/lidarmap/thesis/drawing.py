@@ -1,5 +1,6 @@
 """Drawing the thesis's figures (:mod:`lidarmap.thesis.figures` computes what they show): the
 three figures of a scenario, the configuration sheet, and the filter's NEES and NIS."""
+
 from __future__ import annotations
 
 import math
@@ -41,14 +42,35 @@ def write_figures(result: "ScenarioResult", out_dir: Union[str, Path], dpi: int 
     where = f"the published program's configuration ({CONFIGURATIONS['published']})"
     heading = {k: _end_heading_error(getattr(pub, k), gt) for k in ("predicted", "corrected")}
     panels = [
-        (names[0], result.still.grid, None, None, None, start,
-         f"Fig. {n[0]} equivalent: scenario {letter} standing still\n{where}"),
-        (names[1], pub.grid, pub.predicted, None, gt, pub.predicted[-1, 1:3] if len(pub.predicted) else start,
-         f"Fig. {n[1]} equivalent: scenario {letter}, predicted (dead reckoning)\n{where}; "
-         f"ATE {result.ate_predicted_m['published'] * 1000:.1f} mm, heading off {heading['predicted']:.1f}° at the end"),
-        (names[2], pub.grid, None, pub.corrected, gt, None,
-         f"Fig. {n[2]} equivalent: scenario {letter}, corrected (EKF)\n{where}; "
-         f"ATE {result.ate_m['published'] * 1000:.1f} mm, heading off {heading['corrected']:.1f}° at the end"),
+        (
+            names[0],
+            result.still.grid,
+            None,
+            None,
+            None,
+            start,
+            f"Fig. {n[0]} equivalent: scenario {letter} standing still\n{where}",
+        ),
+        (
+            names[1],
+            pub.grid,
+            pub.predicted,
+            None,
+            gt,
+            pub.predicted[-1, 1:3] if len(pub.predicted) else start,
+            f"Fig. {n[1]} equivalent: scenario {letter}, predicted (dead reckoning)\n{where}; "
+            f"ATE {result.ate_predicted_m['published'] * 1000:.1f} mm, heading off {heading['predicted']:.1f}° at the end",
+        ),
+        (
+            names[2],
+            pub.grid,
+            None,
+            pub.corrected,
+            gt,
+            None,
+            f"Fig. {n[2]} equivalent: scenario {letter}, corrected (EKF)\n{where}; "
+            f"ATE {result.ate_m['published'] * 1000:.1f} mm, heading off {heading['corrected']:.1f}° at the end",
+        ),
     ]
     paths = []
     for name, grid, pred, corr, truth, robot, title in panels:
@@ -78,8 +100,13 @@ def _heading_arrows(ax, trajectory, truth, colour: str, length: float = 0.25) ->
     x, y, th = trajectory[-1, 1:4]
     th_true = float(np.interp(trajectory[-1, 0], truth[:, 0], np.unwrap(truth[:, 3])))
     for angle, c, label in ((th_true, "tab:blue", "true heading"), (th, colour, "its heading")):
-        ax.annotate("", xy=(x + length * math.cos(angle), y + length * math.sin(angle)), xytext=(x, y),
-                    arrowprops=dict(arrowstyle="->", color=c, lw=1.8), zorder=7)
+        ax.annotate(
+            "",
+            xy=(x + length * math.cos(angle), y + length * math.sin(angle)),
+            xytext=(x, y),
+            arrowprops=dict(arrowstyle="->", color=c, lw=1.8),
+            zorder=7,
+        )
 
 
 def _configuration_sheet(result: "ScenarioResult", out: Path, dpi: int) -> Path:
@@ -95,9 +122,17 @@ def _configuration_sheet(result: "ScenarioResult", out: Path, dpi: int) -> Path:
     axes = fig.subplots(1, len(keys), squeeze=False)
     for ax, key in zip(axes[0], keys):
         m = result.mappers[key]
-        plot_map(m.grid, m.predicted, m.corrected, groundtruth=result.groundtruth, ax=ax, colorbar=False,
-                 title=f"{CONFIGURATIONS[key]}\nATE corrected {result.ate_m[key] * 1000:.1f} mm, "
-                       f"predicted {result.ate_predicted_m[key] * 1000:.1f} mm", legend="none")
+        plot_map(
+            m.grid,
+            m.predicted,
+            m.corrected,
+            groundtruth=result.groundtruth,
+            ax=ax,
+            colorbar=False,
+            title=f"{CONFIGURATIONS[key]}\nATE corrected {result.ate_m[key] * 1000:.1f} mm, "
+            f"predicted {result.ate_predicted_m[key] * 1000:.1f} mm",
+            legend="none",
+        )
         ax.title.set_fontsize(9)
         ax.set_xlim(*s["view"][0])
         ax.set_ylim(*s["view"][1])
@@ -138,8 +173,14 @@ def plot_consistency(mapper: Mapper, groundtruth=None, *, axes=None, confidence:
     for dof, colour in ((3, "tab:green"), (1, "tab:orange")):
         sel = nis[:, 2] == dof
         if sel.any():
-            ax.semilogy(nis[sel, 0], nis[sel, 1], ".", ms=3, color=colour,
-                        label=f"NIS, {'pose' if dof == 3 else 'gyro'} (dof {dof}, mean {nis[sel, 1].mean():.2f})")
+            ax.semilogy(
+                nis[sel, 0],
+                nis[sel, 1],
+                ".",
+                ms=3,
+                color=colour,
+                label=f"NIS, {'pose' if dof == 3 else 'gyro'} (dof {dof}, mean {nis[sel, 1].mean():.2f})",
+            )
             ax.axhline(chi2.ppf(hi, dof), color=colour, ls=":", lw=1)
     ax.set_title("NIS with the upper chi-square bound")
     ax.set_xlabel("t (s)")

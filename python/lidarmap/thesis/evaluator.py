@@ -8,6 +8,7 @@ the configurations of a batch (:meth:`Evaluator.many`: the search's first simple
 mapper is deterministic, so a worker computes exactly what the parent would: the search
 takes the same steps and returns the same result for any number of jobs.
 """
+
 from __future__ import annotations
 
 import os
@@ -56,14 +57,17 @@ class Evaluator:
     call :meth:`close`.
     """
 
-    def __init__(self, runs: Sequence, *, jobs: Optional[int] = 1, consistency_weight: float = 0.0,
-                 names: Sequence[str] = ()):
+    def __init__(
+        self, runs: Sequence, *, jobs: Optional[int] = 1, consistency_weight: float = 0.0, names: Sequence[str] = ()
+    ):
         n = default_jobs() if jobs is None else jobs
         if isinstance(n, bool) or int(n) != n or n < 1:
             raise ValueError(f"jobs must be a whole number >= 1 or None (every core), got {jobs!r}")
         self.runs, self.weight, self.names = list(runs), float(consistency_weight), list(names)
         self.jobs = int(n)
-        self._pool = ProcessPoolExecutor(self.jobs, initializer=_start, initargs=(self.runs,)) if self.jobs > 1 else None
+        self._pool = (
+            ProcessPoolExecutor(self.jobs, initializer=_start, initargs=(self.runs,)) if self.jobs > 1 else None
+        )
 
     def __enter__(self) -> "Evaluator":
         return self

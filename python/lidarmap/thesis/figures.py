@@ -36,6 +36,7 @@ filter once a second). The thesis gives one set of numbers (docs/theory.md 3.3: 
   the position process noise raised to equal it, Q = diag(400 mm^2, 400 mm^2, 0.001 rad^2),
   so that prediction and observation weigh the same in every component.
 """
+
 from __future__ import annotations
 
 import csv
@@ -73,11 +74,22 @@ __all__ = [
 #: {board: (measured by hand mm, from the map mm)} with the MAE it reported (mm), and the
 #: view ((x_min, x_max), (y_min, y_max)) m of the side-by-side comparison.
 SCENARIOS = {
-    "thesis-a": {"letter": "a", "figures": (21, 22, 23), "table": 2, "mae_mm": 24.67,
-                 "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)}, "view": ((-1.2, 2.0), (-1.0, 1.0))},
-    "thesis-b": {"letter": "b", "figures": (25, 26, 27), "table": 3, "mae_mm": 16.00,
-                 "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)},
-                 "view": ((-1.2, 1.2), (-1.0, 1.0))},
+    "thesis-a": {
+        "letter": "a",
+        "figures": (21, 22, 23),
+        "table": 2,
+        "mae_mm": 24.67,
+        "rows": {"A": (380, 336), "B": (627, 614), "C": (802, 785)},
+        "view": ((-1.2, 2.0), (-1.0, 1.0)),
+    },
+    "thesis-b": {
+        "letter": "b",
+        "figures": (25, 26, 27),
+        "table": 3,
+        "mae_mm": 16.00,
+        "rows": {"A": (972, 951), "B": (380, 358), "C": (470, 457), "D": (520, 512), "E": (982, 966)},
+        "view": ((-1.2, 1.2), (-1.0, 1.0)),
+    },
 }
 
 #: Configuration keys and their labels, in the order they are drawn and tabled.
@@ -127,6 +139,7 @@ def standing_still_until(recording: Recording) -> float:
 
 # ------------------------------------------------------------------ one scenario
 
+
 @dataclass
 class ScenarioResult:
     """A thesis scenario mapped by every configuration.
@@ -154,9 +167,18 @@ class ScenarioResult:
     tuned_on: List[int] = field(default_factory=list)
 
 
-def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None, tuned: Optional[MapperConfig] = None,
-              tune_seeds: Sequence[int] = (), tune_budget: float = 30.0, tune_evals: int = 60,
-              window: float = 0.15, progress: bool = False) -> ScenarioResult:
+def reproduce(
+    scenario: str,
+    seed: int = 0,
+    *,
+    duration: Optional[float] = None,
+    tuned: Optional[MapperConfig] = None,
+    tune_seeds: Sequence[int] = (),
+    tune_budget: float = 30.0,
+    tune_evals: int = 60,
+    window: float = 0.15,
+    progress: bool = False,
+) -> ScenarioResult:
     """Simulate a thesis scenario with ``seed`` and map it with every configuration.
 
     ``duration`` : keep only the first that many seconds. ``tuned`` : the tuned
@@ -186,8 +208,15 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
     still = run_mapper(configs["published"], TuningRun(rec.between(0.0, standing_still_until(rec))))
     measure = lambda grid: map_obstacle_distances(grid, sc.sensor_start, mids, window=window)  # noqa: E731
     return ScenarioResult(
-        scenario=scenario, seed=int(seed), configs=configs, mappers=mappers, still=still, groundtruth=gt,
-        sensor_start=np.asarray(sc.sensor_start), true_m=sc.obstacle_distances(), still_m=measure(still.grid),
+        scenario=scenario,
+        seed=int(seed),
+        configs=configs,
+        mappers=mappers,
+        still=still,
+        groundtruth=gt,
+        sensor_start=np.asarray(sc.sensor_start),
+        true_m=sc.obstacle_distances(),
+        still_m=measure(still.grid),
         after_m={k: measure(m.grid) for k, m in mappers.items()},
         ate_m={k: ate_against_truth(m.corrected, gt) for k, m in mappers.items()},
         ate_predicted_m={k: ate_against_truth(m.predicted, gt) for k, m in mappers.items()},
@@ -197,14 +226,19 @@ def reproduce(scenario: str, seed: int = 0, *, duration: Optional[float] = None,
 
 # ------------------------------------------------------------------ figures (drawn in .drawing)
 
+
 def _figure_names(scenario: str) -> Tuple[str, str, str]:
     s = SCENARIOS[scenario]
     n, letter = s["figures"], s["letter"]
-    return (f"fig{n[0]}_scenario_{letter}_standing_still.png", f"fig{n[1]}_scenario_{letter}_predicted.png",
-            f"fig{n[2]}_scenario_{letter}_corrected.png")
+    return (
+        f"fig{n[0]}_scenario_{letter}_standing_still.png",
+        f"fig{n[1]}_scenario_{letter}_predicted.png",
+        f"fig{n[2]}_scenario_{letter}_corrected.png",
+    )
 
 
 # ------------------------------------------------------------------ tables
+
 
 def _mm(v: Optional[float]) -> str:
     return "" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f}"
@@ -257,38 +291,86 @@ def write_tables(results: Sequence[ScenarioResult], out_dir: Union[str, Path]) -
         _write_csv(out / f"{stem}.csv", header, rows)
         # Two tables of at most 6 columns (the CSV keeps every column): the standing-still map
         # beside the thesis's, then each configuration's error after the run.
-        still_labels = ["obstacle", "measured by hand (mm)", "thesis map (mm)", "thesis error (mm)",
-                        "lidarmap standing still (mm)", "error (mm)"]
+        still_labels = [
+            "obstacle",
+            "measured by hand (mm)",
+            "thesis map (mm)",
+            "thesis error (mm)",
+            "lidarmap standing still (mm)",
+            "error (mm)",
+        ]
         after_labels = ["obstacle", "measured by hand (mm)"] + [f"{CONFIGURATIONS[k]}: error (mm)" for k in r.after_m]
         after_rows = [row[:2] + row[7::2] for row in rows]
-        title = (f"Table {s['table']} - scenario {s['letter'].upper()} (seed {r.seed}): distance from the sensor at the "
-                 f"start to the middle of each board.\n\n**Standing still**: the thesis program's map over the "
-                 f"revolutions before the robot moves.\n\n")
-        after = ("\n**After the run**: the error of each configuration's map after the whole run (its distance in "
-                 f"{stem}.csv).\n\n")
-        (out / f"{stem}.md").write_text(title + _markdown(still_labels, [row[:6] for row in rows]) + after
-                                        + _markdown(after_labels, after_rows), encoding="utf-8")
+        title = (
+            f"Table {s['table']} - scenario {s['letter'].upper()} (seed {r.seed}): distance from the sensor at the "
+            f"start to the middle of each board.\n\n**Standing still**: the thesis program's map over the "
+            f"revolutions before the robot moves.\n\n"
+        )
+        after = (
+            "\n**After the run**: the error of each configuration's map after the whole run (its distance in "
+            f"{stem}.csv).\n\n"
+        )
+        (out / f"{stem}.md").write_text(
+            title + _markdown(still_labels, [row[:6] for row in rows]) + after + _markdown(after_labels, after_rows),
+            encoding="utf-8",
+        )
         paths += [out / f"{stem}.csv", out / f"{stem}.md"]
-    header = ["scenario", "configuration", "Q", "R", "gyro_variance", "observation", "ate_corrected_m",
-              "ate_predicted_m", "mae_after_run_mm"]
+    header = [
+        "scenario",
+        "configuration",
+        "Q",
+        "R",
+        "gyro_variance",
+        "observation",
+        "ate_corrected_m",
+        "ate_predicted_m",
+        "mae_after_run_mm",
+    ]
     rows = []
     for r in results:
         for k, m in r.mappers.items():
             e = r.configs[k].ekf
             R = "from ICP" if e.r_from_icp else _diag(e.R)
-            obs = "z = [0, 0, theta_gyro] (bug)" if e.observation_bug else (
-                "z = [t_x, t_y, theta_gyro]" if e.heading_from == "gyro" else "ICP pose + gyro heading")
+            obs = (
+                "z = [0, 0, theta_gyro] (bug)"
+                if e.observation_bug
+                else ("z = [t_x, t_y, theta_gyro]" if e.heading_from == "gyro" else "ICP pose + gyro heading")
+            )
             mae = obstacle_table(r.true_m, r.after_m[k]).mae_mm
-            label = CONFIGURATIONS[k] + (f" (seeds {','.join(map(str, r.tuned_on))})" if k == "tuned" and r.tuned_on else "")
+            label = CONFIGURATIONS[k] + (
+                f" (seeds {','.join(map(str, r.tuned_on))})" if k == "tuned" and r.tuned_on else ""
+            )
             gyro = "" if e.gyro_variance is None or e.heading_from == "gyro" else f"{e.gyro_variance:.3g}"
-            rows.append([r.scenario, label, _diag(e.Q), R, gyro, obs, f"{r.ate_m[k]:.4f}",
-                         f"{r.ate_predicted_m[k]:.4f}", _mm(mae)])
+            rows.append(
+                [
+                    r.scenario,
+                    label,
+                    _diag(e.Q),
+                    R,
+                    gyro,
+                    obs,
+                    f"{r.ate_m[k]:.4f}",
+                    f"{r.ate_predicted_m[k]:.4f}",
+                    _mm(mae),
+                ]
+            )
     _write_csv(out / "configurations.csv", header, rows)
-    labels = ["scenario", "configuration", "Q (m^2/s, m^2/s, rad^2/s)", "R (m^2, m^2, rad^2)", "gyro (rad^2)",
-              "observation", "ATE corrected (m)", "ATE predicted (m)", "MAE after the run (mm)"]
+    labels = [
+        "scenario",
+        "configuration",
+        "Q (m^2/s, m^2/s, rad^2/s)",
+        "R (m^2, m^2, rad^2)",
+        "gyro (rad^2)",
+        "observation",
+        "ATE corrected (m)",
+        "ATE predicted (m)",
+        "MAE after the run (mm)",
+    ]
     (out / "configurations.md").write_text(
         "ATE: RMSE of the SE(2)-aligned positions against the ground truth, one pose per revolution.\n\n"
-        + _markdown(labels, rows), encoding="utf-8")
+        + _markdown(labels, rows),
+        encoding="utf-8",
+    )
     return paths + [out / "configurations.csv", out / "configurations.md"]
 
 
@@ -298,9 +380,20 @@ def _diag(values) -> str:
 
 # ------------------------------------------------------------------ everything at once
 
-def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional[float] = None,
-                 tuned: Optional[MapperConfig] = None, tune: bool = True, tune_budget: float = 30.0,
-                 tune_evals: int = 60, dpi: int = 120, size=None, progress: bool = False) -> Dict[str, object]:
+
+def make_figures(
+    out_dir: Union[str, Path],
+    *,
+    seed: int = 0,
+    duration: Optional[float] = None,
+    tuned: Optional[MapperConfig] = None,
+    tune: bool = True,
+    tune_budget: float = 30.0,
+    tune_evals: int = 60,
+    dpi: int = 120,
+    size=None,
+    progress: bool = False,
+) -> Dict[str, object]:
     """Write every figure and table to ``out_dir`` (headless); returns {"files": [paths],
     "results": [ScenarioResult A, B]}.
 
@@ -311,8 +404,19 @@ def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional
     ``dpi`` : of the PNG files; ``size`` : (width, height) in inches of the single figures.
     """
     seeds = [s for s in range(int(seed) + 1, int(seed) + 4)] if tune else []
-    results = [reproduce(name, seed, duration=duration, tuned=tuned, tune_seeds=seeds, tune_budget=tune_budget,
-                         tune_evals=tune_evals, progress=progress) for name in SCENARIOS]
+    results = [
+        reproduce(
+            name,
+            seed,
+            duration=duration,
+            tuned=tuned,
+            tune_seeds=seeds,
+            tune_budget=tune_budget,
+            tune_evals=tune_evals,
+            progress=progress,
+        )
+        for name in SCENARIOS
+    ]
     files: List[Path] = []
     for r in results:
         files += write_figures(r, out_dir, dpi=dpi, size=size)
@@ -323,20 +427,33 @@ def make_figures(out_dir: Union[str, Path], *, seed: int = 0, duration: Optional
 def figures_command(args) -> int:
     """Handler of ``lidarmap figures``; returns the exit status."""
     tuned = MapperConfig.from_yaml(args.tuned) if args.tuned else None
-    res = make_figures(args.out, seed=args.seed, duration=args.duration, tuned=tuned, tune=not args.no_tune,
-                       tune_budget=args.tune_budget, tune_evals=args.tune_evals, dpi=args.dpi, size=args.size,
-                       progress=not args.no_progress)
+    res = make_figures(
+        args.out,
+        seed=args.seed,
+        duration=args.duration,
+        tuned=tuned,
+        tune=not args.no_tune,
+        tune_budget=args.tune_budget,
+        tune_evals=args.tune_evals,
+        dpi=args.dpi,
+        size=args.size,
+        progress=not args.no_progress,
+    )
     for r in res["results"]:
         still = obstacle_table(r.true_m, r.still_m)
-        print(f"{r.scenario}: standing-still MAE {_mm(still.mae_mm)} mm (thesis {SCENARIOS[r.scenario]['mae_mm']:.2f} mm); "
-              + ", ".join(f"ATE {k} {v:.4f} m" for k, v in r.ate_m.items()))
+        print(
+            f"{r.scenario}: standing-still MAE {_mm(still.mae_mm)} mm (thesis {SCENARIOS[r.scenario]['mae_mm']:.2f} mm); "
+            + ", ".join(f"ATE {k} {v:.4f} m" for k, v in r.ate_m.items())
+        )
     for p in res["files"]:
         print(p)
     return 0
 
 
-_DESCRIPTION = ("Simulate the thesis's scenarios A and B and write the equivalents of Figures 21-23 and 25-27, "
-                "Tables 2-3 (Markdown and CSV) and the ATE of each configuration.")
+_DESCRIPTION = (
+    "Simulate the thesis's scenarios A and B and write the equivalents of Figures 21-23 and 25-27, "
+    "Tables 2-3 (Markdown and CSV) and the ATE of each configuration."
+)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -36,6 +36,7 @@ Example
 True
 >>> result.config.to_yaml("tuned.yaml")   # doctest: +SKIP
 """
+
 from __future__ import annotations
 
 import argparse
@@ -77,6 +78,7 @@ __all__ = [
 
 
 # ------------------------------------------------------------------ the parameters
+
 
 @dataclass(frozen=True)
 class Parameter:
@@ -132,21 +134,24 @@ def _odometry(index: Sequence[int]):
     return get, put
 
 
-PARAMETERS: Dict[str, Parameter] = {p.name: p for p in (
-    Parameter("q_xy", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0, 1))),
-    Parameter("q_x", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0,))),
-    Parameter("q_y", "m^2/s", (1e-9, 1e-1), *_diag("Q", (1,))),
-    Parameter("q_theta", "rad^2/s", (1e-9, 1e0), *_diag("Q", (2,))),
-    Parameter("r_xy", "m^2", (1e-8, 1e-1), *_diag("R", (0, 1), fixed_r=True)),
-    Parameter("r_x", "m^2", (1e-8, 1e-1), *_diag("R", (0,), fixed_r=True)),
-    Parameter("r_y", "m^2", (1e-8, 1e-1), *_diag("R", (1,), fixed_r=True)),
-    Parameter("r_theta", "rad^2", (1e-8, 1e0), *_diag("R", (2,), fixed_r=True)),
-    Parameter("gyro_variance", "rad^2", (1e-8, 1e0), *_scalar("gyro_variance")),
-    Parameter("icp_covariance_scale", "1", (1e-2, 1e4), *_scalar("icp_covariance_scale")),
-    Parameter("odometry_path", "m^2/m", (1e-8, 1e-1), *_odometry((0,))),
-    Parameter("odometry_heading", "rad^2/m", (1e-8, 1e0), *_odometry((1,))),
-    Parameter("odometry_turn", "rad^2/rad", (1e-8, 1e0), *_odometry((2,))),
-)}
+PARAMETERS: Dict[str, Parameter] = {
+    p.name: p
+    for p in (
+        Parameter("q_xy", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0, 1))),
+        Parameter("q_x", "m^2/s", (1e-9, 1e-1), *_diag("Q", (0,))),
+        Parameter("q_y", "m^2/s", (1e-9, 1e-1), *_diag("Q", (1,))),
+        Parameter("q_theta", "rad^2/s", (1e-9, 1e0), *_diag("Q", (2,))),
+        Parameter("r_xy", "m^2", (1e-8, 1e-1), *_diag("R", (0, 1), fixed_r=True)),
+        Parameter("r_x", "m^2", (1e-8, 1e-1), *_diag("R", (0,), fixed_r=True)),
+        Parameter("r_y", "m^2", (1e-8, 1e-1), *_diag("R", (1,), fixed_r=True)),
+        Parameter("r_theta", "rad^2", (1e-8, 1e0), *_diag("R", (2,), fixed_r=True)),
+        Parameter("gyro_variance", "rad^2", (1e-8, 1e0), *_scalar("gyro_variance")),
+        Parameter("icp_covariance_scale", "1", (1e-2, 1e4), *_scalar("icp_covariance_scale")),
+        Parameter("odometry_path", "m^2/m", (1e-8, 1e-1), *_odometry((0,))),
+        Parameter("odometry_heading", "rad^2/m", (1e-8, 1e0), *_odometry((1,))),
+        Parameter("odometry_turn", "rad^2/rad", (1e-8, 1e0), *_odometry((2,))),
+    )
+}
 
 #: What :func:`tune` searches unless told otherwise (``gyro_variance`` only when the base
 #: configuration has a separate gyro update; the odometry noise instead of ``q_xy`` and
@@ -190,6 +195,7 @@ def apply_values(config: MapperConfig, values: Mapping[str, float]) -> MapperCon
 
 
 # ------------------------------------------------------------------ runs with ground truth
+
 
 @dataclass
 class TuningRun:
@@ -243,7 +249,7 @@ def _window(rec: Recording, t0: float, t1: float) -> Recording:
     earlier = np.nonzero(c.t < t0)[0]
     if earlier.size and (len(w.commands) == 0 or w.commands.t[0] > t0):
         i = int(earlier[-1])
-        first = Commands(t=[t0], code=c.code[i:i + 1], v=c.v[i:i + 1], omega=c.omega[i:i + 1])
+        first = Commands(t=[t0], code=c.code[i : i + 1], v=c.v[i : i + 1], omega=c.omega[i : i + 1])
         w.commands = Commands.concatenate([first, w.commands])
     return w
 
@@ -285,6 +291,7 @@ def runs_from_log(path: Union[str, Path], duration: Optional[float] = None) -> L
 
 
 # ------------------------------------------------------------------ one evaluation
+
 
 def run_mapper(config: MapperConfig, run: TuningRun) -> Mapper:
     """Map a whole run with ``config`` from its true start pose."""
@@ -366,8 +373,9 @@ def _objective(ate_m: float, nees_ratio: float, nis_ratio: float, weight: float)
     return ate_m * (1.0 + weight * term)
 
 
-def evaluate_config(config: MapperConfig, runs: Sequence[TuningRun], *, consistency_weight: float = 0.0,
-                    names: Sequence[str] = ()) -> Evaluation:
+def evaluate_config(
+    config: MapperConfig, runs: Sequence[TuningRun], *, consistency_weight: float = 0.0, names: Sequence[str] = ()
+) -> Evaluation:
     """Map every run with ``config``; the ATE (SE(2)-aligned, m), consistency and objective."""
     from .evaluator import score_run
 
@@ -375,8 +383,12 @@ def evaluate_config(config: MapperConfig, runs: Sequence[TuningRun], *, consiste
     return evaluation_of(config, [score_run(config, run) for run in runs], consistency_weight, names)
 
 
-def evaluation_of(config: MapperConfig, scores: Sequence[Tuple[float, float, float, float]], consistency_weight: float,
-                  names: Sequence[str]) -> Evaluation:
+def evaluation_of(
+    config: MapperConfig,
+    scores: Sequence[Tuple[float, float, float, float]],
+    consistency_weight: float,
+    names: Sequence[str],
+) -> Evaluation:
     """The :class:`Evaluation` of ``config`` from each run's (ATE m, NEES ratio, NIS ratio,
     seconds) (:func:`lidarmap.thesis.evaluator.score_run`)."""
     ates = [float(s[0]) for s in scores]
@@ -384,8 +396,16 @@ def evaluation_of(config: MapperConfig, scores: Sequence[Tuple[float, float, flo
     if not math.isfinite(mean_ate):  # NaN: a run without a trajectory
         mean_ate = float("inf")
     cn, ci = _nanmean([s[1] for s in scores]), _nanmean([s[2] for s in scores])
-    return Evaluation(parameter_values(config, names) if names else {}, mean_ate, ates, cn, ci,
-                      _objective(mean_ate, cn, ci, consistency_weight), float(sum(s[3] for s in scores)), config)
+    return Evaluation(
+        parameter_values(config, names) if names else {},
+        mean_ate,
+        ates,
+        cn,
+        ci,
+        _objective(mean_ate, cn, ci, consistency_weight),
+        float(sum(s[3] for s in scores)),
+        config,
+    )
 
 
 def _nanmean(values: Sequence[float]) -> float:
@@ -405,6 +425,7 @@ def _check_runs(runs) -> List[TuningRun]:
 
 
 # ------------------------------------------------------------------ the search
+
 
 @dataclass
 class TuningResult:
@@ -427,10 +448,14 @@ class TuningResult:
 
     def summary(self) -> str:
         """What the search did and every value the tuned configuration changes, one a line."""
-        lines = [f"{len(self.history)} evaluations in {self.seconds:.1f} s ({self.stopped}); "
-                 f"ATE {self.start.ate:.4f} m -> {self.best.ate:.4f} m"]
+        lines = [
+            f"{len(self.history)} evaluations in {self.seconds:.1f} s ({self.stopped}); "
+            f"ATE {self.start.ate:.4f} m -> {self.best.ate:.4f} m"
+        ]
         for name, v in self.best.values.items():
-            lines.append(f"  {name:<22} {self.start.values.get(name, float('nan')):.3g} -> {v:.3g} {PARAMETERS[name].unit}")
+            lines.append(
+                f"  {name:<22} {self.start.values.get(name, float('nan')):.3g} -> {v:.3g} {PARAMETERS[name].unit}"
+            )
         changes = config_changes(self.start.config, self.config)
         if changes:
             lines.append("the tuned configuration changes:")
@@ -442,6 +467,7 @@ class TuningResult:
 
 def config_changes(before: MapperConfig, after: MapperConfig) -> List[Tuple[str, Any, Any]]:
     """(key path, old, new) of every value that differs between two configurations."""
+
     def flat(d: Mapping[str, Any], prefix: str = "") -> Dict[str, Any]:
         out: Dict[str, Any] = {}
         for k, v in d.items():
@@ -460,10 +486,18 @@ class _Stop(Exception):
         self.why = why
 
 
-def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
-         parameters: Optional[Sequence[str]] = None, bounds: Optional[Mapping[str, Tuple[float, float]]] = None,
-         budget: float = 120.0, max_evals: int = 100, consistency_weight: float = 0.0,
-         progress: bool = True, jobs: Optional[int] = 1) -> TuningResult:
+def tune(
+    runs: Sequence[TuningRun],
+    base: Optional[MapperConfig] = None,
+    *,
+    parameters: Optional[Sequence[str]] = None,
+    bounds: Optional[Mapping[str, Tuple[float, float]]] = None,
+    budget: float = 120.0,
+    max_evals: int = 100,
+    consistency_weight: float = 0.0,
+    progress: bool = True,
+    jobs: Optional[int] = 1,
+) -> TuningResult:
     """Search Q and R (and the other ``parameters``) that minimise the ATE on ``runs``.
 
     Parameters
@@ -514,8 +548,14 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
     history: List[Evaluation] = []
     cache: Dict[tuple, float] = {}
     # The bar counts the budget's seconds, so that its ETA is the time the search may still take.
-    bar = tqdm(total=budget, desc="tune", unit="s", disable=not progress, leave=False,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}{postfix}]")
+    bar = tqdm(
+        total=budget,
+        desc="tune",
+        unit="s",
+        disable=not progress,
+        leave=False,
+        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}{postfix}]",
+    )
 
     def tick() -> None:
         bar.n = min(time.perf_counter() - t_start, budget)
@@ -545,8 +585,13 @@ def tune(runs: Sequence[TuningRun], base: Optional[MapperConfig] = None, *,
     try:
         history.append(_first_evaluations(evaluator, base, simplex, names, lo, hi, int(max_evals), ready))
         tick()
-        minimize(evaluate, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-                 options={"initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6, "maxfev": int(max_evals) + 10})
+        minimize(
+            evaluate,
+            x0,
+            method="Nelder-Mead",
+            bounds=list(zip(lo, hi)),
+            options={"initial_simplex": simplex, "xatol": 0.02, "fatol": 1e-6, "maxfev": int(max_evals) + 10},
+        )
     except _Stop as stop:
         stopped = stop.why
     finally:
@@ -563,11 +608,12 @@ def _typical_seconds(history: Sequence[Evaluation]) -> float:
 
 def _values(names: Sequence[str], x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Dict[str, float]:
     """The parameters' values (SI) at the search point ``x`` (log10, clipped to the bounds)."""
-    return {n: float(10.0 ** v) for n, v in zip(names, np.clip(x, lo, hi))}
+    return {n: float(10.0**v) for n, v in zip(names, np.clip(x, lo, hi))}
 
 
-def _first_evaluations(evaluator, base: MapperConfig, simplex: np.ndarray, names, lo, hi, max_evals: int,
-                       ready: Dict[tuple, Evaluation]) -> Evaluation:
+def _first_evaluations(
+    evaluator, base: MapperConfig, simplex: np.ndarray, names, lo, hi, max_evals: int, ready: Dict[tuple, Evaluation]
+) -> Evaluation:
     """The base's evaluation; with a pool, the first simplex's too, all at once, put in
     ``ready`` by search point for Nelder-Mead, which asks for them one by one before its
     first step."""
@@ -603,6 +649,7 @@ def _simplex(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, step: float = 1.0) 
 
 # ------------------------------------------------------------------ the command line
 
+
 def _seed_list(text: str) -> List[int]:
     """argparse type of ``--seeds``: comma-separated whole numbers >= 0."""
     parts = [s.strip() for s in str(text).split(",") if s.strip()]
@@ -630,27 +677,51 @@ def _evals(text: str) -> int:
 def add_tune_command(subparsers) -> None:
     """Register ``lidarmap tune LOG --out config.yaml`` on an argparse subparsers object."""
     p = subparsers.add_parser(
-        "tune", help="search the EKF's Q and R that minimise the ATE on a run with ground truth",
+        "tune",
+        help="search the EKF's Q and R that minimise the ATE on a run with ground truth",
         description="Search the EKF's Q and R (log-space Nelder-Mead, bounded time) that minimise the ATE "
-                    "of the corrected trajectory on a run with ground truth, and write the configuration.")
-    p.add_argument("log", metavar="LOG", help="a lidarmap log with a ground-truth stream, or a scenario name "
-                                              "(thesis-a, thesis-b, office-loop, cluttered-room)")
+        "of the corrected trajectory on a run with ground truth, and write the configuration.",
+    )
+    p.add_argument(
+        "log",
+        metavar="LOG",
+        help="a lidarmap log with a ground-truth stream, or a scenario name "
+        "(thesis-a, thesis-b, office-loop, cluttered-room)",
+    )
     p.add_argument("--out", required=True, help="where to write the tuned configuration (YAML)")
-    p.add_argument("--preset", default="default", choices=["default", "thesis"], help="base preset (default: %(default)s)")
+    p.add_argument(
+        "--preset", default="default", choices=["default", "thesis"], help="base preset (default: %(default)s)"
+    )
     p.add_argument("--config", help="base configuration YAML (instead of --preset)")
-    p.add_argument("--seeds", type=_seed_list, default=[0],
-                   help="scenario seeds to tune on, comma-separated (default: 0)")
+    p.add_argument(
+        "--seeds", type=_seed_list, default=[0], help="scenario seeds to tune on, comma-separated (default: 0)"
+    )
     p.add_argument("--duration", type=_positive_seconds, help="use only the first DURATION s of each run")
-    p.add_argument("--params", help=f"comma-separated parameters of {', '.join(PARAMETERS)} (default: "
-                                    f"{','.join(ODOMETRY_PARAMETERS)} with R from ICP: see lidarmap.thesis.tuning.tune)")
-    p.add_argument("--budget", type=_positive_seconds, default=120.0,
-                   help="time limit of the whole command, s, simulating the runs included (default: %(default)s)")
+    p.add_argument(
+        "--params",
+        help=f"comma-separated parameters of {', '.join(PARAMETERS)} (default: "
+        f"{','.join(ODOMETRY_PARAMETERS)} with R from ICP: see lidarmap.thesis.tuning.tune)",
+    )
+    p.add_argument(
+        "--budget",
+        type=_positive_seconds,
+        default=120.0,
+        help="time limit of the whole command, s, simulating the runs included (default: %(default)s)",
+    )
     p.add_argument("--max-evals", type=_evals, default=100, help="most evaluations, >= 2 (default: %(default)s)")
-    p.add_argument("--consistency", type=float, default=0.0,
-                   help="weight of the NEES/NIS consistency factor (default: %(default)s: ATE alone)")
+    p.add_argument(
+        "--consistency",
+        type=float,
+        default=0.0,
+        help="weight of the NEES/NIS consistency factor (default: %(default)s: ATE alone)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--jobs", type=int, default=None,
-                   help="processes mapping the runs (default: every core); the result is the same for any number")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="processes mapping the runs (default: every core); the result is the same for any number",
+    )
     p.set_defaults(func=tune_command)
 
 
@@ -664,8 +735,16 @@ def tune_command(args) -> int:
         runs = runs_from_scenario(args.log, args.seeds, args.duration)
     params = [s.strip() for s in args.params.split(",")] if args.params else None
     left = args.budget - (time.perf_counter() - t0)  # the budget covers preparing the runs too
-    result = tune(runs, base, parameters=params, budget=max(left, 1e-3), max_evals=args.max_evals,
-                  consistency_weight=args.consistency, progress=not args.no_progress, jobs=args.jobs)
+    result = tune(
+        runs,
+        base,
+        parameters=params,
+        budget=max(left, 1e-3),
+        max_evals=args.max_evals,
+        consistency_weight=args.consistency,
+        progress=not args.no_progress,
+        jobs=args.jobs,
+    )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     result.config.to_yaml(out)

@@ -8,6 +8,7 @@ predicted, corrected and loop-closed trajectories and the ground truth
 m, ``sigma_theta`` in deg). With ``--save-rrd F`` it goes to a file that ``rerun F`` opens;
 without, a viewer is spawned. The run is logged when it has been mapped.
 """
+
 from __future__ import annotations
 
 import math
@@ -81,11 +82,17 @@ def log_run(run, *, save: Optional[str] = None, spawn: bool = True, app_id: str 
             rr.log("ekf/sigma_x", rr.Scalars(float(s[0])))
             rr.log("ekf/sigma_y", rr.Scalars(float(s[1])))
             rr.log("ekf/sigma_theta", rr.Scalars(math.degrees(float(s[2]))))
-    trajectories = {"predicted": (m.predicted, [0, 0, 0]), "corrected": (corrected, [0, 160, 0]),
-                    "optimized": (m.optimized, [255, 140, 0]), "groundtruth": (run.groundtruth, [120, 120, 120])}
+    trajectories = {
+        "predicted": (m.predicted, [0, 0, 0]),
+        "corrected": (corrected, [0, 160, 0]),
+        "optimized": (m.optimized, [255, 140, 0]),
+        "groundtruth": (run.groundtruth, [120, 120, 120]),
+    }
     for name, (traj, colour) in trajectories.items():
         if traj is not None and len(traj) > 1:
-            rr.log(f"world/trajectory/{name}", rr.LineStrips2D([np.asarray(traj)[:, 1:3]], colors=[colour]), static=True)
+            rr.log(
+                f"world/trajectory/{name}", rr.LineStrips2D([np.asarray(traj)[:, 1:3]], colors=[colour]), static=True
+            )
     _log_loops(rr, m)
     _log_map(rr, m.grid)
     if save is not None:
