@@ -520,8 +520,18 @@ def test_detect_formats_of_the_real_files():
 def test_formats_table_and_lidarmap_logs_point_to_their_reader(tmp_path):
     assert set(FORMATS) == {"carmen", "breezyslam", "x4", "lidarmap"}
     path = write(tmp_path, "lidarmap.log", "anything\n")
-    with pytest.raises(LogFormatError, match="lidarmap.log.read_log"):
+    with pytest.raises(LogFormatError, match="lidarmap.io.lmlog.read_log"):
         read_log(path, format="lidarmap")
+    # A file with lidarmap's log magic is recognised as such, plain or gzip-compressed.
+    from lidarmap.io.lmlog import MAGIC
+
+    (tmp_path / "run.lmlog").write_bytes(MAGIC + b"HEAD")
+    with gzip.open(tmp_path / "run.lmlog.gz", "wb") as g:
+        g.write(MAGIC + b"HEAD")
+    for name in ("run.lmlog", "run.lmlog.gz"):
+        assert detect_format(tmp_path / name) == "lidarmap"
+        with pytest.raises(LogFormatError, match="holds sample streams"):
+            read_log(tmp_path / name)
     with pytest.raises(ValueError, match="format must be one of"):
         read_log(path, format="rosbag")
     with pytest.raises(LogFormatError, match="could not detect"):

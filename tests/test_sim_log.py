@@ -198,7 +198,7 @@ def test_a_stream_a_newer_writer_added_is_reported_not_silently_dropped(tmp_path
 
 def test_writer_refuses_bad_use(tmp_path, run):
     path = write_log(tmp_path / "a.lmlog", run)
-    with pytest.raises(FileExistsError):
+    with pytest.raises(FileExistsError, match="the log exists already"):
         LogWriter(path)
     LogWriter(path, overwrite=True).close()
     assert len(read_log(path).lidar) == 0

@@ -35,7 +35,7 @@ def _read_lidarmap(path, **options) -> LaserLog:
     raise LogFormatError(
         path,
         None,
-        "a lidarmap log holds sample streams, not scans: read it with lidarmap.log.read_log, "
+        "a lidarmap log holds sample streams, not scans: read it with lidarmap.io.lmlog.read_log, "
         "or map it with lidarmap.pipeline.replay / `lidarmap replay`",
     )
 
@@ -71,7 +71,12 @@ def _is_number(token: str) -> bool:
 
 
 def _sniff(path) -> str | None:
-    """The format of the first line that is neither blank nor a comment, or None."""
+    """lidarmap's own log by its magic, else the format of the first line that is neither
+    blank nor a comment, or None."""
+    from .lmlog import is_lmlog
+
+    if os.path.isfile(path) and is_lmlog(path):  # missing files, FIFOs, folders: read_lines says what
+        return "lidarmap"
     for _, text in read_lines(path):
         line = text.strip()
         if not line or line.startswith("#"):
@@ -83,7 +88,6 @@ def _sniff(path) -> str | None:
             return "x4"
         if len(toks) > 24 and toks[0].isdigit() and all(_is_number(t) for t in toks):
             return "breezyslam"
-        # lidarmap's own logs are recognised here once their reader is wired in.
         return None
     return None
 

@@ -76,6 +76,21 @@ from .recording import STREAMS, Recording, _Stream
 __all__ = ["FORMAT_VERSION", "LogFormatError", "LogWriter", "MAGIC", "read_log", "salvaging", "write_log"]
 
 MAGIC = b"\x89LMLOG\r\n"
+
+
+def is_lmlog(path) -> bool:
+    """True when the file ``path`` starts with lidarmap's log magic (plain or gzip-compressed)."""
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+    if head[:2] == b"\x1f\x8b":
+        try:
+            with gzip.open(path, "rb") as g:
+                head = g.read(len(MAGIC))
+        except OSError:
+            return False
+    return head == MAGIC
+
+
 FORMAT_VERSION = 1
 _CHUNK_HEAD = struct.Struct("<4sI")
 _CRC = struct.Struct("<I")
@@ -149,7 +164,12 @@ class LogWriter:
             head_payload = json.dumps(header, allow_nan=False, separators=(",", ":")).encode("utf-8")
         except (TypeError, ValueError) as exc:
             raise ValueError(f"meta must be JSON-compatible (no NaN): {exc}") from exc
-        self._raw = open(self.path, "wb" if overwrite else "xb")
+        try:
+            self._raw = open(self.path, "wb" if overwrite else "xb")
+        except FileExistsError:
+            raise FileExistsError(
+                f"{self.path}: the log exists already; remove it, choose another name or pass overwrite=True"
+            ) from None
         compress = self.path.suffix == ".gz" if compress is None else bool(compress)
         self._out = gzip.GzipFile(fileobj=self._raw, mode="wb", mtime=0) if compress else self._raw
         self._flush_interval = float(flush_interval)

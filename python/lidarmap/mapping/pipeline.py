@@ -7,7 +7,6 @@ through :meth:`Mapper.add_scan`.
 
 from __future__ import annotations
 
-import gzip
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Optional, Union
@@ -33,17 +32,9 @@ class MappingRun:
 
 def is_lidarmap_log(path: Union[str, Path]) -> bool:
     """True when ``path`` starts with lidarmap's log magic (plain or gzip-compressed)."""
-    from ..io.lmlog import MAGIC
+    from ..io.lmlog import is_lmlog
 
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-    if head[:2] == b"\x1f\x8b":
-        try:
-            with gzip.open(path, "rb") as g:
-                head = g.read(len(MAGIC))
-        except OSError:
-            return False
-    return head == MAGIC
+    return is_lmlog(path)
 
 
 def _truth_of(rec: Recording) -> Optional[np.ndarray]:
