@@ -122,3 +122,21 @@ def test_run_saves_the_live_run_for_rerun(tmp_path):
         )
     entities = {chunk.entity_path for chunk in RrdReader(rrd).stream()}
     assert {"/world/trajectory/corrected", "/ekf/sigma_x", "/world/map"} <= entities
+
+
+def test_a_live_run_without_its_revolutions_shows_the_keyframes_scans(tmp_path):
+    """``run`` without --record has no revolutions to show: the keyframes' scans stand in,
+    each at its revolution's corrected pose."""
+    pytest.importorskip("rerun", reason="rerun-sdk is the extra 'viewer'")
+    from rerun.chunk import RrdReader
+
+    from lidarmap.mapping.pipeline import MappingRun, run_scenario
+    from lidarmap.viz.rerun import log_run
+
+    m = run_scenario("thesis-a").mapper
+    rrd = log_run(MappingRun(m), save=str(tmp_path / "live.rrd"), spawn=False)
+    rows = Counter()
+    for chunk in RrdReader(rrd).stream():
+        rows[chunk.entity_path] += chunk.num_rows
+    assert len(m.keyframes) > 0
+    assert rows["/world/scan"] == len(m.keyframes) and rows["/world/robot"] == len(m.corrected)

@@ -319,7 +319,12 @@ def _finish_run(args, source, mapper, summary, where: str) -> int:
         from ..mapping.pipeline import MappingRun
         from ..viz.rerun import log_run
 
-        log_run(MappingRun(mapper), save=args.save_rrd, spawn=not args.no_window)
+        info = {}
+        if args.record is not None and Path(args.record).exists():  # every revolution's scan, as mapped
+            from ..io.lmlog import read_log
+
+            info["recording"] = read_log(args.record)
+        log_run(MappingRun(mapper, None, info), save=args.save_rrd, spawn=not args.no_window)
     print(
         f"lidarmap run: {summary['revolutions']} revolutions, {summary['lidar_samples']} samples in "
         f"{summary['seconds']:.1f} s; dropped {stats.get('dropped_bytes', 0)} bytes, "

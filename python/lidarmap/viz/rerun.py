@@ -1,7 +1,8 @@
 """A mapping run in the Rerun viewer (PyPI ``rerun-sdk``, the optional extra ``viewer``).
 
 ``--viewer rerun`` on ``demo`` and ``replay`` logs, on a timeline ``time`` (the run's
-seconds): each scan's returns in the world frame at its corrected pose (``world/scan``), the
+seconds): each scan's returns in the world frame at its corrected pose (``world/scan``; for
+a live run without a recording, the keyframes' scans at theirs), the
 predicted, corrected and loop-closed trajectories and the ground truth
 (``world/trajectory/*``), the loop edges (``world/loops``), the map's occupied cells
 (``world/map``) and the EKF's standard deviations over time (``ekf/sigma_x``, ``sigma_y`` in
@@ -48,6 +49,21 @@ def _scans(run):
     return None
 
 
+def _keyframe_scans(m):
+    """{revolution index: points (N, 2) in the sensor frame} of the mapper's keyframes, for a
+    run whose revolutions are not at hand (a live run without a recording), or None."""
+    store = getattr(m, "keyframes", None)
+    if store is None or not len(store):
+        return None
+    return dict(zip(store.revolutions, store.scans))
+
+
+def _placed(pose, pts: np.ndarray) -> np.ndarray:
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    return np.column_stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]])
+
+
 def _world_points(pose, ranges, angles, min_range: float, max_range: float) -> np.ndarray:
     ok = (ranges > min_range) & (ranges <= max_range)
     r, a = ranges[ok], angles[ok]
@@ -70,12 +86,17 @@ def log_run(run, *, save: Optional[str] = None, spawn: bool = True, app_id: str 
         rr.spawn()
     corrected, cov = m.corrected, m.covariances
     scans = _scans(run)
+    keyframe_scans = None if scans is not None else _keyframe_scans(m)
     sc = m.config.scan
     for k, (t, x, y, th) in enumerate(corrected):
         rr.set_time("time", duration=float(t))
         rr.log("world/robot", rr.Points2D([[x, y]], radii=0.05, colors=[[220, 30, 30]]))
+        pts = None
         if scans is not None and k < len(scans):
             pts = _world_points((x, y, th), *scans[k], sc.min_range, sc.max_range)
+        elif keyframe_scans is not None and k in keyframe_scans:
+            pts = _placed((x, y, th), keyframe_scans[k])
+        if pts is not None:
             rr.log("world/scan", rr.Points2D(pts, radii=0.01, colors=[[30, 120, 220]]))
         if k < len(cov):
             s = np.sqrt(np.clip(np.diag(cov[k]), 0.0, None))
