@@ -140,3 +140,32 @@ def test_a_live_run_without_its_revolutions_shows_the_keyframes_scans(tmp_path):
         rows[chunk.entity_path] += chunk.num_rows
     assert len(m.keyframes) > 0
     assert rows["/world/scan"] == len(m.keyframes) and rows["/world/robot"] == len(m.corrected)
+
+
+def test_a_run_is_logged_live_as_it_maps(tmp_path):
+    """``run --viewer rerun``: poses and covariance of every revolution, each keyframe's scan
+    and the map while it maps, then the end of the run in the same file."""
+    pytest.importorskip("rerun", reason="rerun-sdk is the extra 'viewer'")
+    from rerun.chunk import RrdReader
+
+    from lidarmap import Mapper
+    from lidarmap.mapping.pipeline import MappingRun
+    from lidarmap.sim import load_scenario
+    from lidarmap.viz.rerun import LiveRerun
+
+    sc = load_scenario("thesis-a")
+    rec = sc.run(seed=0)
+    m = Mapper(start=sc.start)
+    live = LiveRerun(m, save=str(tmp_path / "live.rrd"), interval=0.0, map_interval=0.0)
+    for a in np.arange(rec.start_time, rec.start_time + rec.duration, 0.5):
+        m.feed(rec.between(a, a + 0.5))
+        live.update()
+    m.finish()
+    m.close_loops()
+    rrd = live.finish(MappingRun(m))
+    rows = Counter()
+    for chunk in RrdReader(rrd).stream():
+        rows[chunk.entity_path] += chunk.num_rows
+    assert rows["/world/robot"] == len(m.corrected) == rows["/ekf/sigma_x"]
+    assert rows["/world/scan"] == len(m.keyframes) > 0
+    assert rows["/world/map"] >= 2 and rows["/world/trajectory/corrected"] == 1

@@ -278,7 +278,15 @@ def _map(args, source, mapper, where: str):
     driver = KeyDriver(source) if hasattr(source, "command") else None
     keys = None
     view = None
-    if not args.no_window:
+    rerun = args.viewer == "rerun" or args.save_rrd
+    if rerun:  # Rerun shows the run as it maps; the keys come from the terminal
+        from ..viz.rerun import LiveRerun
+
+        view = LiveRerun(mapper, save=args.save_rrd, spawn=not args.no_window)
+        _warm_up_plotting()
+        if driver is not None and sys.stdin.isatty():
+            keys = TerminalKeys()
+    elif not args.no_window:
         view = LiveView(
             mapper, caption=lambda: _caption(source, driver), on_key=None if driver is None else driver.press
         )
@@ -297,7 +305,10 @@ def _map(args, source, mapper, where: str):
     print(f"lidarmap run: mapping from {where} (" + how + ("" if args.duration else "Ctrl-C ends") + ")", flush=True)
     with keys if keys is not None else contextlib.nullcontext(), _stop_on_signals(stop):
         step = None if keys is None else (lambda: [driver.press(k) for k in keys.read()])
-        return map_live(source, mapper, duration=args.duration, view=view, stop=stop, watch=watch, on_step=step)
+        summary = map_live(source, mapper, duration=args.duration, view=view, stop=stop, watch=watch, on_step=step)
+    if rerun:
+        summary["rerun"] = view
+    return summary
 
 
 def _finish_run(args, source, mapper, summary, where: str) -> int:
@@ -315,16 +326,10 @@ def _finish_run(args, source, mapper, summary, where: str) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     mapper.save(args.out)
     save_session(mapper, args.out)
-    if args.viewer == "rerun" or args.save_rrd:
+    if summary.get("rerun") is not None:  # logged live; the end of the run into the same recording
         from ..mapping.pipeline import MappingRun
-        from ..viz.rerun import log_run
 
-        info = {}
-        if args.record is not None and Path(args.record).exists():  # every revolution's scan, as mapped
-            from ..io.lmlog import read_log
-
-            info["recording"] = read_log(args.record)
-        log_run(MappingRun(mapper, None, info), save=args.save_rrd, spawn=not args.no_window)
+        summary["rerun"].finish(MappingRun(mapper))
     print(
         f"lidarmap run: {summary['revolutions']} revolutions, {summary['lidar_samples']} samples in "
         f"{summary['seconds']:.1f} s; dropped {stats.get('dropped_bytes', 0)} bytes, "

@@ -7,7 +7,8 @@ predicted, corrected and loop-closed trajectories and the ground truth
 (``world/trajectory/*``), the loop edges (``world/loops``), the map's occupied cells
 (``world/map``) and the EKF's standard deviations over time (``ekf/sigma_x``, ``sigma_y`` in
 m, ``sigma_theta`` in deg). With ``--save-rrd F`` it goes to a file that ``rerun F`` opens;
-without, a viewer is spawned. The run is logged when it has been mapped.
+without, a viewer is spawned. ``demo`` and ``replay`` log the run when it has been mapped;
+``run`` logs as it maps (:class:`LiveRerun`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from ..errors import MissingExtraError
 
-__all__ = ["INSTALL_HINT", "log_run"]
+__all__ = ["INSTALL_HINT", "LiveRerun", "log_run"]
 
 INSTALL_HINT = "the Rerun viewer needs the rerun-sdk package: pip install 'lidarmap[viewer]'"
 
@@ -103,9 +104,19 @@ def log_run(run, *, save: Optional[str] = None, spawn: bool = True, app_id: str 
             rr.log("ekf/sigma_x", rr.Scalars(float(s[0])))
             rr.log("ekf/sigma_y", rr.Scalars(float(s[1])))
             rr.log("ekf/sigma_theta", rr.Scalars(math.degrees(float(s[2]))))
+    _log_summary(rr, run)
+    if save is not None:
+        rr.disconnect()
+        return Path(save)
+    return None
+
+
+def _log_summary(rr, run) -> None:
+    """The whole trajectories, the loop edges and the map, as they are at the end of the run."""
+    m = run.mapper
     trajectories = {
         "predicted": (m.predicted, [0, 0, 0]),
-        "corrected": (corrected, [0, 160, 0]),
+        "corrected": (m.corrected, [0, 160, 0]),
         "optimized": (m.optimized, [255, 140, 0]),
         "groundtruth": (run.groundtruth, [120, 120, 120]),
     }
@@ -116,10 +127,82 @@ def log_run(run, *, save: Optional[str] = None, spawn: bool = True, app_id: str 
             )
     _log_loops(rr, m)
     _log_map(rr, m.grid)
-    if save is not None:
-        rr.disconnect()
-        return Path(save)
-    return None
+
+
+class LiveRerun:
+    """A live run in Rerun while it maps (``lidarmap run --viewer rerun``): :meth:`update`,
+    called between polls, logs at most every ``interval`` s (wall clock) the revolutions
+    mapped since -- the robot's pose and the EKF's standard deviations on the timeline
+    ``time``, each new keyframe's scan at its pose -- and
+    every ``map_interval`` s the map's occupied cells; :meth:`finish` logs what
+    :func:`log_run` ends with (trajectories, loop edges, map) into the same recording.
+    ``save``: an ``.rrd`` file (else a viewer is spawned when ``spawn``)."""
+
+    def __init__(
+        self,
+        mapper,
+        *,
+        save: Optional[str] = None,
+        spawn: bool = True,
+        interval: float = 0.5,
+        map_interval: float = 5.0,
+        app_id: str = "lidarmap",
+    ):
+        import time
+
+        self._rr = rr = _rerun()
+        rr.init(app_id, spawn=False)
+        if save is not None:
+            rr.save(str(save))
+        elif spawn:
+            rr.spawn()
+        self.save, self.mapper = save, mapper
+        self.interval, self.map_interval = float(interval), float(map_interval)
+        self.open = True  # map_live's view protocol
+        self._clock = time.monotonic
+        self._next = self._next_map = -math.inf
+        self._rows = 0  # revolutions logged
+        self._keyframes = 0  # keyframe scans logged
+
+    def update(self, force: bool = False) -> None:
+        now = self._clock()
+        if not force and now < self._next:
+            return
+        self._next = now + self.interval
+        rr, m = self._rr, self.mapper
+        corrected, cov = m.corrected, m.covariances
+        for k in range(self._rows, len(corrected)):
+            t, x, y, _ = corrected[k]
+            rr.set_time("time", duration=float(t))
+            rr.log("world/robot", rr.Points2D([[x, y]], radii=0.05, colors=[[220, 30, 30]]))
+            if k < len(cov):
+                s = np.sqrt(np.clip(np.diag(cov[k]), 0.0, None))
+                rr.log("ekf/sigma_x", rr.Scalars(float(s[0])))
+                rr.log("ekf/sigma_y", rr.Scalars(float(s[1])))
+                rr.log("ekf/sigma_theta", rr.Scalars(math.degrees(float(s[2]))))
+        self._rows = len(corrected)
+        store = getattr(m, "keyframes", None)
+        if store is not None:
+            for r, pts in zip(store.revolutions[self._keyframes :], store.scans[self._keyframes :]):
+                if r < len(corrected):
+                    rr.set_time("time", duration=float(corrected[r, 0]))
+                    rr.log(
+                        "world/scan", rr.Points2D(_placed(corrected[r, 1:], pts), radii=0.01, colors=[[30, 120, 220]])
+                    )
+                    self._keyframes += 1
+        if force or now >= self._next_map:
+            self._next_map = now + self.map_interval
+            _log_map(self._rr, m.grid)
+
+    def finish(self, run) -> Optional[Path]:
+        """Log the end of ``run`` (a :class:`~lidarmap.mapping.pipeline.MappingRun` of this
+        mapper) and close a saved file; returns it, or None."""
+        self.update(force=True)
+        _log_summary(self._rr, run)
+        if self.save is not None:
+            self._rr.disconnect()
+            return Path(self.save)
+        return None
 
 
 def _log_loops(rr, m) -> None:
