@@ -269,27 +269,8 @@ def _global_closure(k: int, poses: np.ndarray, scans: List[np.ndarray], cfg, kno
 def _verify(k: int, j: int, start, scan: np.ndarray, fine_m, cfg):
     """ICP from a correlative pose; the closure when it explains the scan tightly and
     constrains every direction (as :func:`_align`'s fine stage), else None."""
-    fine = fine_m.align(
-        scan,
-        init=pose_to_matrix(start),
-        max_distance=cfg.max_distance,
-        max_iterations=50,
-        tolerance=1e-6,
-        method="point_to_line",
-        kernel="cauchy",
-        kernel_scale=0.3 * cfg.max_distance,
-    )
-    if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
-        return None
-    rel = _pose_of(fine.matrix)
-    d = _between(np.asarray(start), rel)
-    if math.hypot(d[0], d[1]) > 2.0 * cfg.global_resolution + cfg.max_distance or abs(d[2]) > 0.1:
-        return None  # ICP slid away from the correlative optimum: not the same place
-    cov = 0.5 * (fine.covariance + fine.covariance.T)
-    ev = np.linalg.eigvalsh(cov[:2, :2])
-    if not (ev.max() <= cfg.max_position_sigma**2 and cov[2, 2] <= cfg.max_heading_sigma**2):
-        return None
-    return LoopClosure(j, k, rel, float(fine.fitness), float(fine.rmse), cov)
+    slide = 2.0 * cfg.global_resolution + cfg.max_distance  # ICP slid away from the correlative optimum
+    return _fine(k, j, scan, fine_m, cfg, pose_to_matrix(start), np.asarray(start), (slide, 0.1))
 
 
 def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
@@ -307,9 +288,16 @@ def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
     )
     if coarse.correspondences < 10 or coarse.fitness < cfg.min_fitness:
         return None  # within the wide gate too little of the scan meets the submap: no overlap
+    return _fine(k, j, scan, fine_m, cfg, coarse.matrix, _pose_of(init), cfg.max_correction)
+
+
+def _fine(k: int, j: int, scan: np.ndarray, fine_m, cfg, init: np.ndarray, start, max_move):
+    """The fine stage of both searches: point-to-line ICP from ``init``; the closure when it
+    explains the scan tightly, moved at most ``max_move`` (m, rad) from ``start`` and
+    constrains every direction, else None."""
     fine = fine_m.align(
         scan,
-        init=coarse.matrix,
+        init=init,
         max_distance=cfg.max_distance,
         max_iterations=50,
         tolerance=1e-6,
@@ -320,8 +308,8 @@ def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
     if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
         return None
     rel = _pose_of(fine.matrix)
-    d = _between(_pose_of(init), rel)
-    if math.hypot(d[0], d[1]) > cfg.max_correction[0] or abs(d[2]) > cfg.max_correction[1]:
+    d = _between(start, rel)
+    if math.hypot(d[0], d[1]) > max_move[0] or abs(d[2]) > max_move[1]:
         return None
     cov = 0.5 * (fine.covariance + fine.covariance.T)
     ev = np.linalg.eigvalsh(cov[:2, :2])
