@@ -25,7 +25,7 @@ from ..core.correlative import CorrelativeMatcher
 from ..core.icp import IcpMatcher
 from ..core.se2 import pose_to_matrix
 from .matching import LocalMap
-from .session import SESSION_FILE, _read, _unragged, ContinuedMapper
+from .session import ContinuedMapper, _unragged, open_session
 
 __all__ = ["Localizer"]
 
@@ -93,16 +93,7 @@ class Localizer(ContinuedMapper):
         min_score: float = 0.6,
         gather: float = 1.5,
     ):
-        p = Path(session)
-        if p.is_dir():
-            p = p / SESSION_FILE
-        if not p.is_file():
-            raise FileNotFoundError(f"{p}: no session file (lidarmap saves one as {SESSION_FILE} beside map.*)")
-        head, d = _read(p)
-        if config is None:
-            import yaml
-
-            config = MapperConfig.from_dict(yaml.safe_load(head["config"]), where=f"{p}: config")
+        p, _, d, config = open_session(session, config)
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, enabled=False))
         points = _map_points(d)
         if not len(points):

@@ -138,12 +138,10 @@ class ContinuedMapper(Mapper):
         return float(wrap_angle(self.start[2] + yaw - self._yaw0))
 
 
-def load_session(path: Union[str, Path], config: Optional[MapperConfig] = None) -> Mapper:
-    """A mapper that continues the session at ``path`` (a folder holding ``session.lmsession``,
-    or the file): from its last pose (loop-closed when it was saved so), with its keyframes,
-    trajectories and map. ``config``: the session's own by default. New revolutions are
-    numbered on after the saved ones; :meth:`Mapper.close_loops` searches loops over all
-    keyframes. Raises LogFormatError for a file that is not a session."""
+def open_session(path: Union[str, Path], config: Optional[MapperConfig] = None):
+    """(file, header, arrays, configuration) of the session at ``path`` (a folder holding
+    ``session.lmsession``, or the file); the configuration is ``config`` when given, else the
+    session's own."""
     p = Path(path)
     if p.is_dir():
         p = p / SESSION_FILE
@@ -154,6 +152,16 @@ def load_session(path: Union[str, Path], config: Optional[MapperConfig] = None) 
         import yaml
 
         config = MapperConfig.from_dict(yaml.safe_load(head["config"]), where=f"{p}: config")
+    return p, head, d, config
+
+
+def load_session(path: Union[str, Path], config: Optional[MapperConfig] = None) -> Mapper:
+    """A mapper that continues the session at ``path`` (a folder holding ``session.lmsession``,
+    or the file): from its last pose (loop-closed when it was saved so), with its keyframes,
+    trajectories and map. ``config``: the session's own by default. New revolutions are
+    numbered on after the saved ones; :meth:`Mapper.close_loops` searches loops over all
+    keyframes. Raises LogFormatError for a file that is not a session."""
+    _, head, d, config = open_session(path, config)
     corrected, optimized = d["corrected"], d["optimized"]
     last = optimized if len(optimized) else corrected
     start = last[-1, 1:] if len(last) else np.zeros(3)
