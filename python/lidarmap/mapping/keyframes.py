@@ -57,7 +57,10 @@ class _View:
         pts = np.concatenate([self.points.astype(np.float64), *self._pending])
         weight = np.concatenate([self.hits.astype(np.int64), np.ones(self._pending_n, dtype=np.int64)])
         cells = np.floor(pts / resolution).astype(np.int64)
-        _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+        # One int64 key a cell, ordered as the (row, column) pairs are (|cells| < 2^29: the
+        # grid refused anything farther before): np.unique on keys, not on rows (several times faster).
+        keys = (cells[:, 0] << 32) + (cells[:, 1] + (1 << 31))
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         self.points = pts[first].astype(np.float32)
         self.hits = np.minimum(np.bincount(inverse.ravel(), weights=weight), 255).astype(np.uint8)
         self._pending, self._pending_n = [], 0
