@@ -169,6 +169,60 @@ TEST(Messages, EveryOtherTypeRoundTrips) {
   EXPECT_EQ(po2.robot_receive_us, 2u);
 }
 
+// The payload sizes PROTOCOL.md's table of messages gives, and the fields' wire order, as
+// the message table (messages.hpp) generates them.
+TEST(MessageTable, SizesAndOrderAreTheDocumented) {
+  EXPECT_EQ(kLidarSamplesFieldsSize, 4u);
+  EXPECT_EQ(kWireSampleSize, 6u);
+  EXPECT_EQ(kMaxSamplesPerBatch, 170u);
+  EXPECT_EQ(kGyroFieldsSize, 8u);
+  EXPECT_EQ(kEncodersFieldsSize, 16u);
+  EXPECT_EQ(kStatusFieldsSize, 20u);
+  EXPECT_EQ(kDiscreteCommandFieldsSize, 1u);
+  EXPECT_EQ(kVelocityCommandFieldsSize, 8u);
+  EXPECT_EQ(kCommandAckFieldsSize, 6u);
+  EXPECT_EQ(kHeartbeatFieldsSize, 0u);
+  EXPECT_EQ(kPingFieldsSize, 8u);
+  EXPECT_EQ(kPongFieldsSize, 16u);
+  EXPECT_EQ(command_body_size(kMsgCommandVelocity), 8u);
+  EXPECT_EQ(command_body_size(kMsgGyro), 0u);
+  EXPECT_TRUE(is_command(kMsgHeartbeat) && is_command(kMsgCommandDiscrete) && is_command(kMsgCommandVelocity));
+  EXPECT_FALSE(is_command(kMsgCommandAck) || is_command(kMsgPing) || is_command(0x7F));
+  EXPECT_EQ(kMaxDiscreteCommand, kCommandRight);
+  EXPECT_EQ(kAckResultCount, kAckNotDriver + 1);
+
+  StatusMsg s{0x11, 0x22, 0x4433, 0x88776655u, 1, 2, 3};
+  Bytes p(kStatusFieldsSize);
+  ASSERT_EQ(encode_status(p.data(), p.size(), s), kStatusFieldsSize);
+  EXPECT_EQ(Bytes(p.begin(), p.begin() + 8), (Bytes{0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x77, 0x88}));
+  EncodersMsg e{-2, 3, 1.0f, -2.0f};
+  Bytes pe(kEncodersFieldsSize);
+  ASSERT_EQ(encode_encoders(pe.data(), pe.size(), e), kEncodersFieldsSize);
+  EXPECT_EQ(Bytes(pe.begin(), pe.begin() + 8), (Bytes{0xFE, 0xFF, 0xFF, 0xFF, 3, 0, 0, 0}));
+  EXPECT_EQ(Bytes(pe.begin() + 8, pe.end()), (Bytes{0, 0, 0x80, 0x3F, 0, 0, 0, 0xC0}));
+}
+
+// Each field's range is checked once, from the table: encoders refuse what decoders reject.
+TEST(MessageTable, EncodersRefuseWhatDecodersReject) {
+  Bytes p(64);
+  EXPECT_EQ(encode_gyro(p.data(), p.size(), GyroMsg{NAN, 0.0f}), 0u);
+  EXPECT_EQ(encode_encoders(p.data(), p.size(), EncodersMsg{0, 0, 0.0f, INFINITY}), 0u);
+  EXPECT_EQ(encode_command_ack(p.data(), p.size(), CommandAckMsg{1, kMsgPing, kAckResultCount}), 0u);
+  ASSERT_EQ(encode_command_ack(p.data(), p.size(), CommandAckMsg{1, kMsgPing, kAckNotDriver}), 6u);
+  CommandAckMsg a{};
+  EXPECT_TRUE(decode_command_ack(p.data(), 6, &a));
+  p[5] = kAckResultCount;
+  EXPECT_FALSE(decode_command_ack(p.data(), 6, &a));
+  const uint32_t nan_bits = 0x7FC00000u;
+  Bytes g(8, 0);
+  std::memcpy(g.data() + 4, &nan_bits, 4);  // little-endian host
+  GyroMsg gm{};
+  EXPECT_FALSE(decode_gyro(g.data(), g.size(), &gm));
+  WireSample s[2] = {{1, 2, 3, 4}, {5, 6, 7, 8}};
+  LidarSamplesMsg too_many = {static_cast<uint16_t>(kMaxSamplesPerBatch + 1), 200};
+  EXPECT_EQ(encode_lidar_samples(p.data(), p.size(), too_many, s), 0u);
+}
+
 TEST(FrameDecoder, HeaderFieldsSurvive) {
   auto got = decode_all(frame(kMsgPing, 0xFFFFFFFFu, 0xFFFFFFFFFFFFFFFFull, Bytes(8, 1)));
   ASSERT_EQ(got.size(), 1u);

@@ -40,6 +40,10 @@ BytesView view(const py::buffer& b, const char* name) {
 
 py::bytes to_bytes(const uint8_t* p, size_t n) { return py::bytes(reinterpret_cast<const char*>(p), n); }
 
+py::value_error key_error() {
+  return py::value_error("key must be 1 to " + std::to_string(fw::kMaxKeySize) + " bytes");
+}
+
 // ---------------------------------------------------------------- X4
 struct DecodedX4 {
   bool zero;
@@ -128,20 +132,14 @@ class FrameCollect : public fw::FrameSink {
 };
 
 // A frame decoded into the firmware's own message structs (under the decoder's lock); the
-// Python dict is built from them afterwards, with the GIL: one decoding, one description.
+// Python dict is built from them afterwards, with the GIL. Both steps, like the encoder
+// below, are generated from the firmware's message table (lidarmap_fw/messages.hpp).
 struct Decoded {
   RawFrame f;
   enum Kind { kOk, kMalformed, kUnknown } kind = kUnknown;
-  uint16_t count = 0, interval_us = 0;
-  fw::GyroMsg gyro{};
-  fw::EncodersMsg encoders{};
-  fw::StatusMsg status{};
-  fw::CommandAckMsg ack{};
-  fw::PingMsg ping{};
-  fw::PongMsg pong{};
-  uint8_t command = 0;
-  float v = 0.0f, omega = 0.0f;
-  bool tagged = false;  // a command's tag: its last kTagSize payload bytes
+#define LIDARMAP_PY_MEMBER(NAME, Kind, code, Name, snake, layout, FIELDS) fw::Name##Msg snake{};
+  LIDARMAP_FW_MESSAGES(LIDARMAP_PY_MEMBER)
+#undef LIDARMAP_PY_MEMBER
 };
 
 Decoded decode_frame(RawFrame&& raw) {
@@ -151,40 +149,25 @@ Decoded decode_frame(RawFrame&& raw) {
   const size_t n = d.f.payload.size();
   bool ok = false;
   switch (d.f.header.type) {
-    case fw::kMsgLidarSamples: ok = fw::decode_lidar_header(p, n, &d.count, &d.interval_us); break;
-    case fw::kMsgGyro: ok = fw::decode_gyro(p, n, &d.gyro); break;
-    case fw::kMsgEncoders: ok = fw::decode_encoders(p, n, &d.encoders); break;
-    case fw::kMsgStatus: ok = fw::decode_status(p, n, &d.status); break;
-    case fw::kMsgCommandAck: ok = fw::decode_command_ack(p, n, &d.ack); break;
-    case fw::kMsgPing: ok = fw::decode_ping(p, n, &d.ping); break;
-    case fw::kMsgPong: ok = fw::decode_pong(p, n, &d.pong); break;
-    case fw::kMsgCommandDiscrete: {
-      fw::DiscreteCommandMsg m{};
-      ok = fw::decode_discrete_command(p, n, &m);
-      d.command = m.command;
-      d.tagged = m.tag != nullptr;
-      break;
-    }
-    case fw::kMsgCommandVelocity: {
-      fw::VelocityCommandMsg m{};
-      ok = fw::decode_velocity_command(p, n, &m);
-      d.v = m.v;
-      d.omega = m.omega;
-      d.tagged = m.tag != nullptr;
-      break;
-    }
-    case fw::kMsgHeartbeat: {
-      fw::HeartbeatMsg m{};
-      ok = fw::decode_heartbeat(p, n, &m);
-      d.tagged = m.tag != nullptr;
-      break;
-    }
+#define LIDARMAP_PY_DECODE(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  case fw::kMsg##Kind:                                                     \
+    ok = fw::decode_##snake(p, n, &d.snake);                               \
+    break;
+    LIDARMAP_FW_MESSAGES(LIDARMAP_PY_DECODE)
+#undef LIDARMAP_PY_DECODE
     default:
       d.kind = Decoded::kUnknown;
       return d;
   }
   d.kind = ok ? Decoded::kOk : Decoded::kMalformed;
   return d;
+}
+
+// A field in the units of its Python view: the wire value / scale (the value itself at 1).
+template <typename T>
+py::object view_of(T wire, double scale) {
+  if (scale == 1.0) return py::cast(wire);
+  return py::float_(static_cast<double>(wire) / scale);
 }
 
 class PyFrameDecoder {
@@ -239,76 +222,46 @@ py::dict PyFrameDecoder::to_dict(const Decoded& m) {
   d["type"] = f.header.type;
   d["seq"] = f.header.seq;
   d["time_us"] = f.header.time_us;
-  const py::object tag =
-      m.tagged ? py::object(to_bytes(p + n - fw::kTagSize, fw::kTagSize)) : py::object(py::none());
   switch (f.header.type) {
-    case fw::kMsgLidarSamples: {
-      py::array_t<double> angles(m.count), ranges(m.count);
-      py::array_t<uint8_t> quality(m.count);
-      py::array_t<bool> start(m.count);
-      for (size_t i = 0; i < m.count; ++i) {
-        const fw::WireSample s = fw::lidar_sample(p, i);
-        angles.mutable_at(i) = fw::angle_from_wire(s.angle);
-        ranges.mutable_at(i) = fw::distance_from_wire(s.distance);
-        quality.mutable_at(i) = s.quality;
-        start.mutable_at(i) = (s.flags & fw::kSampleRevolutionStart) != 0;
-      }
-      d["angles"] = angles;
-      d["ranges"] = ranges;
-      d["quality"] = quality;
-      d["revolution_start"] = start;
-      d["sample_interval_us"] = m.interval_us;
-      break;
-    }
-    case fw::kMsgGyro:
-      d["rate"] = m.gyro.rate;
-      d["yaw"] = m.gyro.yaw;
-      break;
-    case fw::kMsgEncoders:
-      d["left_ticks"] = m.encoders.left_ticks;
-      d["right_ticks"] = m.encoders.right_ticks;
-      d["left_rpm"] = m.encoders.left_rpm;
-      d["right_rpm"] = m.encoders.right_rpm;
-      break;
-    case fw::kMsgStatus:
-      d["command"] = m.status.command;
-      d["flags"] = m.status.flags;
-      d["scan_rate"] = m.status.scan_rate_centihz / 100.0;
-      d["rx_frames"] = m.status.rx_frames;
-      d["rx_crc_errors"] = m.status.rx_crc_errors;
-      d["rx_dropped_bytes"] = m.status.rx_dropped_bytes;
-      d["auth_failures"] = m.status.auth_failures;
-      break;
-    case fw::kMsgCommandDiscrete:
-      d["command"] = m.command;
-      d["tag"] = tag;
-      break;
-    case fw::kMsgCommandVelocity:
-      d["v"] = m.v;
-      d["omega"] = m.omega;
-      d["tag"] = tag;
-      break;
-    case fw::kMsgHeartbeat:
-      d["tag"] = tag;
-      break;
-    case fw::kMsgCommandAck:
-      d["acked_seq"] = m.ack.acked_seq;
-      d["acked_type"] = m.ack.acked_type;
-      d["result"] = m.ack.result;
-      break;
-    case fw::kMsgPing:
-      d["host_send_us"] = m.ping.host_send_us;
-      break;
-    case fw::kMsgPong:
-      d["host_send_us"] = m.pong.host_send_us;
-      d["robot_receive_us"] = m.pong.robot_receive_us;
-      break;
+#define LIDARMAP_PY_VIEW(wire, name, view, scale, unit, lo, hi) d[#view] = view_of(msg.name, scale);
+#define LIDARMAP_PY_TO_DICT(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  case fw::kMsg##Kind: {                                                   \
+    const fw::Name##Msg& msg = m.snake;                                    \
+    FIELDS(LIDARMAP_PY_VIEW)                                               \
+    (void)msg;                                                             \
+    break;                                                                 \
+  }
+    LIDARMAP_FW_MESSAGES(LIDARMAP_PY_TO_DICT)
+#undef LIDARMAP_PY_TO_DICT
+#undef LIDARMAP_PY_VIEW
     default:
       break;
   }
-  if (f.header.type == fw::kMsgCommandDiscrete || f.header.type == fw::kMsgCommandVelocity ||
-      f.header.type == fw::kMsgHeartbeat) {
-    d["payload"] = to_bytes(p, n);  // what CommandGuard.check authenticates
+  if (f.header.type == fw::kMsgLidarSamples) {
+    // A batch: its count becomes the arrays' length, its records the arrays (the angle and
+    // distance conversions are the firmware's own, as the encoder's).
+    const size_t count = m.lidar_samples.count;
+    PyDict_DelItemString(d.ptr(), "count");
+    py::array_t<double> angles(count), ranges(count);
+    py::array_t<uint8_t> quality(count);
+    py::array_t<bool> start(count);
+    for (size_t i = 0; i < count; ++i) {
+      const fw::WireSample s = fw::lidar_sample(p, i);
+      angles.mutable_at(i) = fw::angle_from_wire(s.angle);
+      ranges.mutable_at(i) = fw::distance_from_wire(s.distance);
+      quality.mutable_at(i) = s.quality;
+      start.mutable_at(i) = (s.flags & fw::kSampleRevolutionStart) != 0;
+    }
+    d["angles"] = angles;
+    d["ranges"] = ranges;
+    d["quality"] = quality;
+    d["revolution_start"] = start;
+  }
+  const size_t body = fw::command_body_size(f.header.type);
+  if (fw::is_command(f.header.type)) {
+    // A command: its tag, when it has one, and the payload CommandGuard.check authenticates.
+    d["tag"] = n == body + fw::kTagSize ? py::object(to_bytes(p + body, fw::kTagSize)) : py::object(py::none());
+    d["payload"] = to_bytes(p, n);
   }
   return d;
 }
@@ -316,7 +269,8 @@ py::dict PyFrameDecoder::to_dict(const Decoded& m) {
 py::bytes frame(uint8_t type, uint32_t seq, uint64_t time_us, const uint8_t* payload, size_t n) {
   std::vector<uint8_t> out(n + fw::kFrameOverhead);
   const size_t size = fw::encode_frame(out.data(), out.size(), type, seq, time_us, payload, n);
-  if (size == 0) throw py::value_error("payload longer than the protocol's 1024 bytes");
+  if (size == 0)
+    throw py::value_error("payload longer than the protocol's " + std::to_string(fw::kMaxPayload) + " bytes");
   return to_bytes(out.data(), size);
 }
 
@@ -326,7 +280,7 @@ py::bytes command_frame(uint8_t type, uint32_t seq, uint64_t time_us, const std:
   std::vector<uint8_t> payload = body;
   if (key) {
     const std::string k = *key;
-    if (k.empty() || k.size() > fw::kMaxKeySize) throw py::value_error("key must be 1 to 64 bytes");
+    if (k.empty() || k.size() > fw::kMaxKeySize) throw key_error();
     uint8_t tag[fw::kTagSize];
     fw::command_tag(reinterpret_cast<const uint8_t*>(k.data()), k.size(), seq, type, body.data(), body.size(), tag);
     payload.insert(payload.end(), tag, tag + fw::kTagSize);
@@ -334,12 +288,99 @@ py::bytes command_frame(uint8_t type, uint32_t seq, uint64_t time_us, const std:
   return frame(type, seq, time_us, payload.data(), payload.size());
 }
 
-template <typename Msg, size_t (*Encode)(uint8_t*, size_t, const Msg&)>
-py::bytes fixed_frame(uint8_t type, uint32_t seq, uint64_t time_us, const Msg& m) {
-  uint8_t payload[64];
-  const size_t n = Encode(payload, sizeof payload, m);
-  return frame(type, seq, time_us, payload, n);
+// encode_message: a frame of any fixed or command message from its fields' wire values, in
+// the table's order (lidarmap.link.wire converts the SI views and checks their ranges first;
+// the firmware's encoder checks them again and refuses, as on the robot).
+#define LIDARMAP_PY_FROM_TUPLE(wire, name, ...) m.name = values[i++].cast<fw::wire_type::wire>();
+#define LIDARMAP_PY_FIELD_COUNT(...) +1
+#define LIDARMAP_PY_ENCODE_BODY(NAME, Name, snake, FIELDS)                                                  \
+  fw::Name##Msg m{};                                                                                        \
+  const size_t fields = 0 FIELDS(LIDARMAP_PY_FIELD_COUNT);                                                  \
+  if (values.size() != fields)                                                                              \
+    throw py::value_error(std::string(#NAME " has ") + std::to_string(fields) + " fields, got " +          \
+                          std::to_string(values.size()) + " values");                                      \
+  size_t i = 0;                                                                                             \
+  FIELDS(LIDARMAP_PY_FROM_TUPLE)                                                                            \
+  (void)i;                                                                                                  \
+  uint8_t payload[fw::k##Name##FieldsSize + 1];                                                             \
+  const size_t n = fw::encode_##snake(payload, sizeof payload, m);                                          \
+  if (n != fw::k##Name##FieldsSize) throw py::value_error(#NAME " field out of its range");
+#define LIDARMAP_PY_ENCODE_fixed(NAME, Name, snake, FIELDS)   \
+  {                                                           \
+    LIDARMAP_PY_ENCODE_BODY(NAME, Name, snake, FIELDS)        \
+    if (key) throw py::value_error(#NAME " takes no key");    \
+    return frame(type, seq, time_us, payload, n);             \
+  }
+#define LIDARMAP_PY_ENCODE_command(NAME, Name, snake, FIELDS)                                \
+  {                                                                                          \
+    LIDARMAP_PY_ENCODE_BODY(NAME, Name, snake, FIELDS)                                       \
+    return command_frame(type, seq, time_us, std::vector<uint8_t>(payload, payload + n), key); \
+  }
+#define LIDARMAP_PY_ENCODE_batch(NAME, Name, snake, FIELDS) \
+  throw py::value_error(#NAME " frames are built by encode_" #snake);
+#define LIDARMAP_PY_ENCODE(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  case fw::kMsg##Kind:                                                    \
+    LIDARMAP_PY_ENCODE_##layout(NAME, Name, snake, FIELDS)
+
+py::bytes encode_message(uint8_t type, uint32_t seq, uint64_t time_us, const py::tuple& values,
+                         const std::optional<py::bytes>& key) {
+  switch (type) {
+    LIDARMAP_FW_MESSAGES(LIDARMAP_PY_ENCODE)
+    default:
+      throw py::value_error("unknown message type " + std::to_string(type));
+  }
 }
+#undef LIDARMAP_PY_ENCODE
+#undef LIDARMAP_PY_ENCODE_batch
+#undef LIDARMAP_PY_ENCODE_command
+#undef LIDARMAP_PY_ENCODE_fixed
+#undef LIDARMAP_PY_ENCODE_BODY
+#undef LIDARMAP_PY_FIELD_COUNT
+#undef LIDARMAP_PY_FROM_TUPLE
+
+// The table itself, for Python: per message its type, view class, layout, fields' size, and
+// per field {name, view, wire, size, scale, unit, min, max} (min/max in wire values).
+#define LIDARMAP_PY_FIELD(wire, name, view, scale, unit, lo, hi)                                                 \
+  {                                                                                                              \
+    py::dict f;                                                                                                  \
+    f["name"] = #name;                                                                                           \
+    f["view"] = #view;                                                                                           \
+    f["wire"] = #wire;                                                                                           \
+    f["size"] = fw::wire_size::wire;                                                                             \
+    f["scale"] = static_cast<double>(scale);                                                                     \
+    f["unit"] = unit;                                                                                            \
+    f["min"] = py::cast(static_cast<fw::wire_type::wire>(lo));                                                   \
+    f["max"] = py::cast(static_cast<fw::wire_type::wire>(hi));                                                   \
+    fields.append(f);                                                                                            \
+  }
+py::list sample_fields() {
+  using namespace lidarmap_fw;  // the lists name the firmware's constants unqualified
+  py::list fields;
+  LIDARMAP_FW_SAMPLE_FIELDS(LIDARMAP_PY_FIELD)
+  return fields;
+}
+
+py::dict message_table() {
+  using namespace lidarmap_fw;
+  py::dict table;
+#define LIDARMAP_PY_MESSAGE(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  {                                                                       \
+    py::list fields;                                                      \
+    FIELDS(LIDARMAP_PY_FIELD)                                             \
+    py::dict msg;                                                         \
+    msg["type"] = static_cast<int>(code);                                 \
+    msg["name"] = #Name;                                                  \
+    msg["snake"] = #snake;                                                \
+    msg["layout"] = #layout;                                              \
+    msg["size"] = k##Name##FieldsSize;                                    \
+    msg["fields"] = fields;                                               \
+    table[#NAME] = msg;                                                   \
+  }
+  LIDARMAP_FW_MESSAGES(LIDARMAP_PY_MESSAGE)
+#undef LIDARMAP_PY_MESSAGE
+  return table;
+}
+#undef LIDARMAP_PY_FIELD
 
 }  // namespace
 
@@ -409,7 +450,8 @@ void define_firmware(py::module_& m) {
         if (static_cast<size_t>(ranges.size()) != n || static_cast<size_t>(quality.size()) != n ||
             static_cast<size_t>(start.size()) != n)
           throw py::value_error("angles, ranges, quality and revolution_start must have the same length");
-        if (n > fw::kMaxSamplesPerBatch) throw py::value_error("at most 170 samples per batch");
+        if (n > fw::kMaxSamplesPerBatch)
+          throw py::value_error("at most " + std::to_string(fw::kMaxSamplesPerBatch) + " samples per batch");
         std::vector<fw::WireSample> s(n);
         for (size_t i = 0; i < n; ++i)
           s[i] = {fw::angle_to_wire(angles.data()[i]), fw::distance_to_wire(ranges.data()[i]), quality.data()[i],
@@ -420,70 +462,9 @@ void define_firmware(py::module_& m) {
       },
       py::arg("seq"), py::arg("time_us"), py::arg("angles"), py::arg("ranges"), py::arg("quality"),
       py::arg("revolution_start"), py::arg("sample_interval_us"));
-  m.def(
-      "encode_gyro",
-      [](uint32_t seq, uint64_t t, float rate, float yaw) {
-        return fixed_frame<fw::GyroMsg, fw::encode_gyro>(fw::kMsgGyro, seq, t, fw::GyroMsg{rate, yaw});
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("rate"), py::arg("yaw"));
-  m.def(
-      "encode_encoders",
-      [](uint32_t seq, uint64_t t, int32_t lt, int32_t rt, float lr, float rr) {
-        return fixed_frame<fw::EncodersMsg, fw::encode_encoders>(fw::kMsgEncoders, seq, t, fw::EncodersMsg{lt, rt, lr, rr});
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("left_ticks"), py::arg("right_ticks"), py::arg("left_rpm"),
-      py::arg("right_rpm"));
-  m.def(
-      "encode_status",
-      [](uint32_t seq, uint64_t t, uint8_t command, uint8_t flags, uint16_t scan_rate_centihz, uint32_t rx_frames,
-         uint32_t rx_crc_errors, uint32_t rx_dropped, uint32_t auth_failures) {
-        return fixed_frame<fw::StatusMsg, fw::encode_status>(
-            fw::kMsgStatus, seq, t,
-            fw::StatusMsg{command, flags, scan_rate_centihz, rx_frames, rx_crc_errors, rx_dropped, auth_failures});
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("command"), py::arg("flags"), py::arg("scan_rate_centihz"),
-      py::arg("rx_frames"), py::arg("rx_crc_errors"), py::arg("rx_dropped_bytes"), py::arg("auth_failures"));
-  m.def(
-      "encode_discrete_command",
-      [](uint32_t seq, uint64_t t, uint8_t command, const std::optional<py::bytes>& key) {
-        if (command > fw::kMaxDiscreteCommand) throw py::value_error("command must be 0..4");
-        return command_frame(fw::kMsgCommandDiscrete, seq, t, {command}, key);
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("command"), py::arg("key") = py::none());
-  m.def(
-      "encode_velocity_command",
-      [](uint32_t seq, uint64_t t, float v, float omega, const std::optional<py::bytes>& key) {
-        uint8_t body[8];
-        if (fw::encode_velocity_command(body, sizeof body, v, omega, nullptr) != 8)
-          throw py::value_error("v and omega must be finite");
-        return command_frame(fw::kMsgCommandVelocity, seq, t, std::vector<uint8_t>(body, body + 8), key);
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("v"), py::arg("omega"), py::arg("key") = py::none());
-  m.def(
-      "encode_heartbeat",
-      [](uint32_t seq, uint64_t t, const std::optional<py::bytes>& key) {
-        return command_frame(fw::kMsgHeartbeat, seq, t, {}, key);
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("key") = py::none());
-  m.def(
-      "encode_command_ack",
-      [](uint32_t seq, uint64_t t, uint32_t acked_seq, uint8_t acked_type, uint8_t result) {
-        return fixed_frame<fw::CommandAckMsg, fw::encode_command_ack>(fw::kMsgCommandAck, seq, t,
-                                                                      fw::CommandAckMsg{acked_seq, acked_type, result});
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("acked_seq"), py::arg("acked_type"), py::arg("result"));
-  m.def(
-      "encode_ping",
-      [](uint32_t seq, uint64_t t, uint64_t host_send_us) {
-        return fixed_frame<fw::PingMsg, fw::encode_ping>(fw::kMsgPing, seq, t, fw::PingMsg{host_send_us});
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("host_send_us"));
-  m.def(
-      "encode_pong",
-      [](uint32_t seq, uint64_t t, uint64_t host_send_us, uint64_t robot_receive_us) {
-        return fixed_frame<fw::PongMsg, fw::encode_pong>(fw::kMsgPong, seq, t, fw::PongMsg{host_send_us, robot_receive_us});
-      },
-      py::arg("seq"), py::arg("time_us"), py::arg("host_send_us"), py::arg("robot_receive_us"));
+  m.def("encode_message", &encode_message, py::arg("type"), py::arg("seq"), py::arg("time_us"), py::arg("values"),
+        py::arg("key") = py::none(),
+        "A frame of a fixed or command message from its fields' wire values, in PROTOCOL_MESSAGES order.");
   m.def(
       "encode_frame",
       [](uint8_t type, uint32_t seq, uint64_t t, const py::buffer& payload) {
@@ -498,7 +479,7 @@ void define_firmware(py::module_& m) {
              if (key) {
                const std::string k = *key;
                if (!g->guard.set_key(reinterpret_cast<const uint8_t*>(k.data()), k.size()))
-                 throw py::value_error("key must be 1 to 64 bytes");
+                 throw key_error();
              }
              return g;
            }),
@@ -538,44 +519,39 @@ void define_firmware(py::module_& m) {
                              [](PyLineParser& p) { return locked(p.mu, [&] { return p.parser.invalid_lines(); }); });
   m.attr("TEXT_MAX_COMMAND_LINE") = py::int_(static_cast<size_t>(fw::LineCommandParser::kMaxLine));
 
+  // The message table and the constants Python takes from it (lidarmap_fw/messages.hpp).
+  m.attr("PROTOCOL_MESSAGES") = message_table();
+  m.attr("PROTOCOL_SAMPLE_FIELDS") = sample_fields();
   py::dict types;
-  types["LIDAR_SAMPLES"] = static_cast<int>(fw::kMsgLidarSamples);
-  types["GYRO"] = static_cast<int>(fw::kMsgGyro);
-  types["ENCODERS"] = static_cast<int>(fw::kMsgEncoders);
-  types["STATUS"] = static_cast<int>(fw::kMsgStatus);
-  types["COMMAND_DISCRETE"] = static_cast<int>(fw::kMsgCommandDiscrete);
-  types["COMMAND_VELOCITY"] = static_cast<int>(fw::kMsgCommandVelocity);
-  types["COMMAND_ACK"] = static_cast<int>(fw::kMsgCommandAck);
-  types["HEARTBEAT"] = static_cast<int>(fw::kMsgHeartbeat);
-  types["PING"] = static_cast<int>(fw::kMsgPing);
-  types["PONG"] = static_cast<int>(fw::kMsgPong);
+#define LIDARMAP_PY_TYPE(NAME, Kind, code, ...) types[#NAME] = static_cast<int>(fw::kMsg##Kind);
+  LIDARMAP_FW_MESSAGES(LIDARMAP_PY_TYPE)
+#undef LIDARMAP_PY_TYPE
   m.attr("PROTOCOL_MESSAGE_TYPES") = types;
+  // The named values, {name: value} in wire order.
+#define LIDARMAP_PY_VALUES(NAME_, LIST)                                      \
+  {                                                                         \
+    py::dict values;                                                        \
+    LIST(LIDARMAP_PY_VALUE)                                                 \
+    m.attr(NAME_) = values;                                                 \
+  }
+#define LIDARMAP_PY_VALUE(NAME, Name, value) values[#NAME] = static_cast<int>(value);
+  LIDARMAP_PY_VALUES("PROTOCOL_ACK_RESULTS", LIDARMAP_FW_ACK_RESULTS)
+  LIDARMAP_PY_VALUES("PROTOCOL_DISCRETE_COMMANDS", LIDARMAP_FW_DISCRETE_COMMANDS)
+  LIDARMAP_PY_VALUES("PROTOCOL_STATUS_FLAGS", LIDARMAP_FW_STATUS_FLAGS)
+  LIDARMAP_PY_VALUES("PROTOCOL_SAMPLE_FLAGS", LIDARMAP_FW_SAMPLE_FLAGS)
+#undef LIDARMAP_PY_VALUE
+#undef LIDARMAP_PY_VALUES
   m.attr("PROTOCOL_VERSION") = fw::kProtocolVersion;
   m.attr("PROTOCOL_MAX_PAYLOAD") = fw::kMaxPayload;
   m.attr("PROTOCOL_MAX_SAMPLES_PER_BATCH") = fw::kMaxSamplesPerBatch;
-  m.attr("PROTOCOL_SYNC") = py::bytes("\xEB\x90", 2);
+  const uint8_t sync[2] = {fw::kSync0, fw::kSync1};
+  m.attr("PROTOCOL_SYNC") = to_bytes(sync, 2);
   m.attr("PROTOCOL_FRAME_OVERHEAD") = fw::kFrameOverhead;
   m.attr("PROTOCOL_MAX_FRAME_SIZE") = fw::kMaxFrameSize;
   m.attr("PROTOCOL_TAG_SIZE") = fw::kTagSize;
   m.attr("PROTOCOL_MAX_KEY_SIZE") = fw::kMaxKeySize;
   m.attr("PROTOCOL_MAX_DISCRETE_COMMAND") = fw::kMaxDiscreteCommand;
-  m.attr("PROTOCOL_MAX_DISTANCE") = fw::distance_from_wire(65535);  // m
-  py::dict acks;  // wire order
-  acks["accepted"] = static_cast<int>(fw::kAckAccepted);
-  acks["missing_tag"] = static_cast<int>(fw::kAckMissingTag);
-  acks["bad_tag"] = static_cast<int>(fw::kAckBadTag);
-  acks["replay"] = static_cast<int>(fw::kAckReplay);
-  acks["invalid"] = static_cast<int>(fw::kAckInvalid);
-  acks["not_driver"] = static_cast<int>(fw::kAckNotDriver);
-  m.attr("PROTOCOL_ACK_RESULTS") = acks;
-  py::dict flags;
-  flags["WATCHDOG_TRIPPED"] = fw::kStatusWatchdogTripped;
-  flags["KEY_REQUIRED"] = fw::kStatusKeyRequired;
-  flags["LIDAR_OK"] = fw::kStatusLidarOk;
-  flags["GYRO_OK"] = fw::kStatusGyroOk;
-  flags["GYRO_CALIBRATING"] = fw::kStatusGyroCalibrating;
-  flags["OBSERVER"] = fw::kStatusObserver;
-  m.attr("PROTOCOL_STATUS_FLAGS") = flags;
+  m.attr("PROTOCOL_MAX_DISTANCE") = fw::distance_from_wire(fw::kU16Max);  // m
 
   // The robot's own settings (firmware defaults), SI units.
   const fw::MotorParams mp = fw::default_motor_params();

@@ -5,7 +5,7 @@ Use the typed wrappers in the lidarmap package; these names are private.
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -235,28 +235,12 @@ def encode_lidar_samples(
     revolution_start: np.ndarray,
     sample_interval_us: int,
 ) -> bytes: ...
-def encode_gyro(seq: int, time_us: int, rate: float, yaw: float) -> bytes: ...
-def encode_encoders(
-    seq: int, time_us: int, left_ticks: int, right_ticks: int, left_rpm: float, right_rpm: float
+def encode_message(
+    type: int, seq: int, time_us: int, values: Tuple[Union[int, float], ...], key: Optional[bytes] = None
 ) -> bytes: ...
-def encode_status(
-    seq: int,
-    time_us: int,
-    command: int,
-    flags: int,
-    scan_rate_centihz: int,
-    rx_frames: int,
-    rx_crc_errors: int,
-    rx_dropped_bytes: int,
-    auth_failures: int,
-) -> bytes: ...
-def encode_discrete_command(seq: int, time_us: int, command: int, key: Optional[bytes] = None) -> bytes: ...
-def encode_velocity_command(seq: int, time_us: int, v: float, omega: float, key: Optional[bytes] = None) -> bytes: ...
-def encode_heartbeat(seq: int, time_us: int, key: Optional[bytes] = None) -> bytes: ...
-def encode_command_ack(seq: int, time_us: int, acked_seq: int, acked_type: int, result: int) -> bytes: ...
-def encode_ping(seq: int, time_us: int, host_send_us: int) -> bytes: ...
-def encode_pong(seq: int, time_us: int, host_send_us: int, robot_receive_us: int) -> bytes: ...
 
+PROTOCOL_MESSAGES: Dict[str, Dict[str, Any]]
+PROTOCOL_SAMPLE_FIELDS: List[Dict[str, Any]]
 PROTOCOL_MESSAGE_TYPES: Dict[str, int]
 PROTOCOL_VERSION: int
 PROTOCOL_MAX_PAYLOAD: int
@@ -316,6 +300,8 @@ PROTOCOL_MAX_DISCRETE_COMMAND: int
 PROTOCOL_MAX_DISTANCE: float
 PROTOCOL_ACK_RESULTS: Dict[str, int]
 PROTOCOL_STATUS_FLAGS: Dict[str, int]
+PROTOCOL_DISCRETE_COMMANDS: Dict[str, int]
+PROTOCOL_SAMPLE_FLAGS: Dict[str, int]
 ROBOT_DEFAULTS: Dict[str, float]
 TEXT_MAX_COMMAND_LINE: int
 

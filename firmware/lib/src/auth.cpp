@@ -29,8 +29,7 @@ bool CommandGuard::set_key(const uint8_t* key, size_t key_len) {
 uint8_t CommandGuard::check(const FrameView& frame) {
   const uint8_t type = frame.header.type;
   const size_t body = command_body_size(type);
-  const bool is_command = type == kMsgCommandDiscrete || type == kMsgCommandVelocity || type == kMsgHeartbeat;
-  if (!is_command || (frame.header.length != body && frame.header.length != body + kTagSize)) {
+  if (!is_command(type) || (frame.header.length != body && frame.header.length != body + kTagSize)) {
     ++failures_;
     return kAckInvalid;
   }

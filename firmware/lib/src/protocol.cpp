@@ -8,10 +8,6 @@
 #include "lidarmap_fw/crc32.hpp"
 
 namespace lidarmap_fw {
-namespace {
-bool finite(float v) { return v == v && v - v == 0.0f; }  // no isfinite on every AVR libc
-}  // namespace
-
 // ---------------------------------------------------------------- frames
 size_t encode_frame(uint8_t* out, size_t cap, uint8_t type, uint32_t seq, uint64_t time_us, const uint8_t* payload,
                     size_t payload_len) {
@@ -117,115 +113,59 @@ uint16_t distance_to_wire(double metres) {
 
 double distance_from_wire(uint16_t distance) { return distance / 4000.0; }
 
-size_t encode_lidar_samples(uint8_t* out, size_t cap, const WireSample* samples, size_t count,
-                            uint16_t sample_interval_us) {
-  if (count > kMaxSamplesPerBatch) return 0;
-  Writer w(out, cap);
-  w.u16(static_cast<uint16_t>(count));
-  w.u16(sample_interval_us);
-  for (size_t i = 0; i < count; ++i) {
-    w.u16(samples[i].angle);
-    w.u16(samples[i].distance);
-    w.u8(samples[i].quality);
-    w.u8(samples[i].flags);
-  }
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_lidar_header(const uint8_t* payload, size_t len, uint16_t* count, uint16_t* sample_interval_us) {
-  if (len < kLidarBatchHeaderSize) return false;
-  const uint16_t n = load_u16(payload);
-  if (len != kLidarBatchHeaderSize + kWireSampleSize * n) return false;
-  *count = n;
-  *sample_interval_us = load_u16(payload + 2);
-  return true;
-}
-
-WireSample lidar_sample(const uint8_t* payload, size_t i) {
-  const uint8_t* p = payload + kLidarBatchHeaderSize + kWireSampleSize * i;
-  WireSample s;
-  s.angle = load_u16(p);
-  s.distance = load_u16(p + 2);
-  s.quality = p[4];
-  s.flags = p[5];
-  return s;
-}
-
-// ---------------------------------------------------------------- sensors and status
-size_t encode_gyro(uint8_t* out, size_t cap, const GyroMsg& m) {
-  Writer w(out, cap);
-  w.f32(m.rate);
-  w.f32(m.yaw);
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_gyro(const uint8_t* p, size_t len, GyroMsg* m) {
-  if (len != 8) return false;
-  Reader r(p, len);
-  m->rate = r.f32();
-  m->yaw = r.f32();
-  return finite(m->rate) && finite(m->yaw);
-}
-
-size_t encode_encoders(uint8_t* out, size_t cap, const EncodersMsg& m) {
-  Writer w(out, cap);
-  w.i32(m.left_ticks);
-  w.i32(m.right_ticks);
-  w.f32(m.left_rpm);
-  w.f32(m.right_rpm);
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_encoders(const uint8_t* p, size_t len, EncodersMsg* m) {
-  if (len != 16) return false;
-  Reader r(p, len);
-  m->left_ticks = r.i32();
-  m->right_ticks = r.i32();
-  m->left_rpm = r.f32();
-  m->right_rpm = r.f32();
-  return finite(m->left_rpm) && finite(m->right_rpm);
-}
-
-size_t encode_status(uint8_t* out, size_t cap, const StatusMsg& m) {
-  Writer w(out, cap);
-  w.u8(m.command);
-  w.u8(m.flags);
-  w.u16(m.scan_rate_centihz);
-  w.u32(m.rx_frames);
-  w.u32(m.rx_crc_errors);
-  w.u32(m.rx_dropped_bytes);
-  w.u32(m.auth_failures);
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_status(const uint8_t* p, size_t len, StatusMsg* m) {
-  if (len != 20) return false;
-  Reader r(p, len);
-  m->command = r.u8();
-  m->flags = r.u8();
-  m->scan_rate_centihz = r.u16();
-  m->rx_frames = r.u32();
-  m->rx_crc_errors = r.u32();
-  m->rx_dropped_bytes = r.u32();
-  m->auth_failures = r.u32();
-  return true;
-}
-
-// ---------------------------------------------------------------- commands
-size_t command_body_size(uint8_t type) {
-  switch (type) {
-    case kMsgCommandDiscrete: return 1;
-    case kMsgCommandVelocity: return 8;
-    case kMsgHeartbeat: return 0;
-    default: return 0;
-  }
-}
-
+// ---------------------------------------------------------------- messages
+// Generated from messages.hpp: per message (and per LiDAR sample) put() writes its fields,
+// get() reads them and valid() checks each against its range; then one encoder and one
+// decoder per layout.
 namespace {
-size_t finish_command(Writer& w, const uint8_t* tag) {
-  if (tag) w.bytes(tag, kTagSize);
-  return w.ok() ? w.size() : 0;
+template <typename T>
+bool in_range(T v, T lo, T hi) {  // false for NaN
+  return lo <= v && v <= hi;
 }
+
+#define LIDARMAP_FW_PUT(wire, name, ...) w.wire(m.name);
+#define LIDARMAP_FW_GET(wire, name, ...) m.name = r.wire();
+#define LIDARMAP_FW_VALID(wire, name, view, scale, unit, lo, hi) \
+  &&in_range<wire_type::wire>(m.name, static_cast<wire_type::wire>(lo), static_cast<wire_type::wire>(hi))
+// (void) for HEARTBEAT, which has no fields.
+#define LIDARMAP_FW_FIELD_CODEC(Name, FIELDS)                                    \
+  void put(Writer& w, const Name& m) {                                           \
+    (void)w, (void)m;                                                            \
+    FIELDS(LIDARMAP_FW_PUT)                                                      \
+  }                                                                              \
+  void get(Reader& r, Name& m) {                                                 \
+    (void)r, (void)m;                                                            \
+    FIELDS(LIDARMAP_FW_GET)                                                      \
+  }                                                                              \
+  bool valid(const Name& m) {                                                    \
+    (void)m;                                                                     \
+    return true FIELDS(LIDARMAP_FW_VALID);                                       \
+  }
+#define LIDARMAP_FW_MSG_FIELD_CODEC(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  LIDARMAP_FW_FIELD_CODEC(Name##Msg, FIELDS)
+LIDARMAP_FW_MESSAGES(LIDARMAP_FW_MSG_FIELD_CODEC)
+LIDARMAP_FW_FIELD_CODEC(WireSample, LIDARMAP_FW_SAMPLE_FIELDS)
+#undef LIDARMAP_FW_MSG_FIELD_CODEC
+#undef LIDARMAP_FW_FIELD_CODEC
+#undef LIDARMAP_FW_VALID
+#undef LIDARMAP_FW_GET
+#undef LIDARMAP_FW_PUT
+
+// AckResult and the discrete commands are numbered 0, 1, ... in list order (their counts
+// give the largest value).
+#define LIDARMAP_FW_ORDER(NAME, Name, value) kOrder##Name,
+#define LIDARMAP_FW_CHECK_ORDER(prefix, Name, value) \
+  static_assert(static_cast<int>(k##prefix##Name) == static_cast<int>(kOrder##Name), "listed values must be 0, 1, ... in order");
+#define LIDARMAP_FW_CHECK_ACK(NAME, Name, value) LIDARMAP_FW_CHECK_ORDER(Ack, Name, value)
+#define LIDARMAP_FW_CHECK_COMMAND(NAME, Name, value) LIDARMAP_FW_CHECK_ORDER(Command, Name, value)
+enum AckOrder { LIDARMAP_FW_ACK_RESULTS(LIDARMAP_FW_ORDER) };
+LIDARMAP_FW_ACK_RESULTS(LIDARMAP_FW_CHECK_ACK)
+enum CommandOrder { LIDARMAP_FW_DISCRETE_COMMANDS(LIDARMAP_FW_ORDER) };
+LIDARMAP_FW_DISCRETE_COMMANDS(LIDARMAP_FW_CHECK_COMMAND)
+#undef LIDARMAP_FW_CHECK_COMMAND
+#undef LIDARMAP_FW_CHECK_ACK
+#undef LIDARMAP_FW_CHECK_ORDER
+#undef LIDARMAP_FW_ORDER
 
 // A command payload is its body, optionally followed by a tag: returns the tag or null,
 // and false for any other length.
@@ -240,83 +180,98 @@ bool split_tag(const uint8_t* p, size_t len, size_t body, const uint8_t** tag) {
   }
   return false;
 }
+
+size_t finish(const Writer& w) { return w.ok() ? w.size() : 0; }
 }  // namespace
 
-size_t encode_discrete_command(uint8_t* out, size_t cap, uint8_t command, const uint8_t* tag) {
-  if (command > kMaxDiscreteCommand) return 0;
-  Writer w(out, cap);
-  w.u8(command);
-  return finish_command(w, tag);
+#define LIDARMAP_FW_DEFINE_fixed(Name, snake)                              \
+  size_t encode_##snake(uint8_t* out, size_t cap, const Name##Msg& m) {    \
+    if (!valid(m)) return 0;                                               \
+    Writer w(out, cap);                                                    \
+    put(w, m);                                                             \
+    return finish(w);                                                      \
+  }                                                                        \
+  bool decode_##snake(const uint8_t* p, size_t len, Name##Msg* m) {        \
+    if (len != k##Name##FieldsSize) return false;                          \
+    Reader r(p, len);                                                      \
+    get(r, *m);                                                            \
+    return valid(*m);                                                      \
+  }
+#define LIDARMAP_FW_DEFINE_command(Name, snake)                            \
+  size_t encode_##snake(uint8_t* out, size_t cap, const Name##Msg& m) {    \
+    if (!valid(m)) return 0;                                               \
+    Writer w(out, cap);                                                    \
+    put(w, m);                                                             \
+    if (m.tag) w.bytes(m.tag, kTagSize);                                   \
+    return finish(w);                                                      \
+  }                                                                        \
+  bool decode_##snake(const uint8_t* p, size_t len, Name##Msg* m) {        \
+    if (!split_tag(p, len, k##Name##FieldsSize, &m->tag)) return false;    \
+    Reader r(p, k##Name##FieldsSize);                                      \
+    get(r, *m);                                                            \
+    return valid(*m);                                                      \
+  }
+// A batch's first field is its count of samples.
+#define LIDARMAP_FW_DEFINE_batch(Name, snake)                                                      \
+  size_t encode_##snake(uint8_t* out, size_t cap, const Name##Msg& m, const WireSample* samples) { \
+    if (!valid(m)) return 0;                                                                       \
+    Writer w(out, cap);                                                                            \
+    put(w, m);                                                                                     \
+    for (size_t i = 0; i < m.count; ++i) {                                                         \
+      if (!valid(samples[i])) return 0;                                                            \
+      put(w, samples[i]);                                                                          \
+    }                                                                                              \
+    return finish(w);                                                                              \
+  }                                                                                                \
+  bool decode_##snake(const uint8_t* p, size_t len, Name##Msg* m) {                                \
+    if (len < k##Name##FieldsSize) return false;                                                   \
+    Reader r(p, len);                                                                              \
+    get(r, *m);                                                                                    \
+    if (!valid(*m) || len != k##Name##FieldsSize + kWireSampleSize * m->count) return false;       \
+    for (size_t i = 0; i < m->count; ++i) {                                                        \
+      WireSample s;                                                                                \
+      get(r, s);                                                                                   \
+      if (!valid(s)) return false;                                                                 \
+    }                                                                                              \
+    return true;                                                                                   \
+  }
+#define LIDARMAP_FW_DEFINE(NAME, Kind, code, Name, snake, layout, FIELDS) LIDARMAP_FW_DEFINE_##layout(Name, snake)
+LIDARMAP_FW_MESSAGES(LIDARMAP_FW_DEFINE)
+#undef LIDARMAP_FW_DEFINE
+
+WireSample lidar_sample(const uint8_t* payload, size_t i) {
+  Reader r(payload + kLidarBatchHeaderSize + kWireSampleSize * i, kWireSampleSize);
+  WireSample s;
+  get(r, s);
+  return s;
 }
 
-bool decode_discrete_command(const uint8_t* p, size_t len, DiscreteCommandMsg* m) {
-  if (!split_tag(p, len, 1, &m->tag)) return false;
-  m->command = p[0];
-  return m->command <= kMaxDiscreteCommand;
+#define LIDARMAP_FW_BODY_SIZE_fixed(Kind, Name)
+#define LIDARMAP_FW_BODY_SIZE_batch(Kind, Name)
+#define LIDARMAP_FW_BODY_SIZE_command(Kind, Name) \
+  case kMsg##Kind:                                \
+    return k##Name##FieldsSize;
+#define LIDARMAP_FW_BODY_SIZE(NAME, Kind, code, Name, snake, layout, FIELDS) LIDARMAP_FW_BODY_SIZE_##layout(Kind, Name)
+size_t command_body_size(uint8_t type) {
+  switch (type) {
+    LIDARMAP_FW_MESSAGES(LIDARMAP_FW_BODY_SIZE)
+    default: return 0;
+  }
 }
+#undef LIDARMAP_FW_BODY_SIZE
 
-size_t encode_velocity_command(uint8_t* out, size_t cap, float v, float omega, const uint8_t* tag) {
-  if (!finite(v) || !finite(omega)) return 0;
-  Writer w(out, cap);
-  w.f32(v);
-  w.f32(omega);
-  return finish_command(w, tag);
+#define LIDARMAP_FW_IS_COMMAND(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  case kMsg##Kind:                                                            \
+    return LIDARMAP_FW_IS_COMMAND_##layout;
+#define LIDARMAP_FW_IS_COMMAND_fixed false
+#define LIDARMAP_FW_IS_COMMAND_batch false
+#define LIDARMAP_FW_IS_COMMAND_command true
+bool is_command(uint8_t type) {
+  switch (type) {
+    LIDARMAP_FW_MESSAGES(LIDARMAP_FW_IS_COMMAND)
+    default: return false;
+  }
 }
-
-bool decode_velocity_command(const uint8_t* p, size_t len, VelocityCommandMsg* m) {
-  if (!split_tag(p, len, 8, &m->tag)) return false;
-  m->v = load_f32(p);
-  m->omega = load_f32(p + 4);
-  return finite(m->v) && finite(m->omega);
-}
-
-size_t encode_heartbeat(uint8_t* out, size_t cap, const uint8_t* tag) {
-  Writer w(out, cap);
-  return finish_command(w, tag);
-}
-
-bool decode_heartbeat(const uint8_t* p, size_t len, HeartbeatMsg* m) { return split_tag(p, len, 0, &m->tag); }
-
-size_t encode_command_ack(uint8_t* out, size_t cap, const CommandAckMsg& m) {
-  Writer w(out, cap);
-  w.u32(m.acked_seq);
-  w.u8(m.acked_type);
-  w.u8(m.result);
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_command_ack(const uint8_t* p, size_t len, CommandAckMsg* m) {
-  if (len != 6) return false;
-  m->acked_seq = load_u32(p);
-  m->acked_type = p[4];
-  m->result = p[5];
-  return m->result <= kAckNotDriver;
-}
-
-size_t encode_ping(uint8_t* out, size_t cap, const PingMsg& m) {
-  Writer w(out, cap);
-  w.u64(m.host_send_us);
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_ping(const uint8_t* p, size_t len, PingMsg* m) {
-  if (len != 8) return false;
-  m->host_send_us = load_u64(p);
-  return true;
-}
-
-size_t encode_pong(uint8_t* out, size_t cap, const PongMsg& m) {
-  Writer w(out, cap);
-  w.u64(m.host_send_us);
-  w.u64(m.robot_receive_us);
-  return w.ok() ? w.size() : 0;
-}
-
-bool decode_pong(const uint8_t* p, size_t len, PongMsg* m) {
-  if (len != 16) return false;
-  m->host_send_us = load_u64(p);
-  m->robot_receive_us = load_u64(p + 8);
-  return true;
-}
+#undef LIDARMAP_FW_IS_COMMAND
 
 }  // namespace lidarmap_fw

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -25,6 +25,12 @@ from .. import _core
 from ..core._validate import as_vector
 
 __all__ = [
+    "SAMPLE_FIELDS",
+    "Field",
+    "MessageSpec",
+    "MESSAGES",
+    "MAX_DISCRETE_COMMAND",
+    "DISCRETE_COMMANDS",
     "CommandAck",
     "CommandGuard",
     "DiscreteCommand",
@@ -74,6 +80,9 @@ MAX_SAMPLES_PER_BATCH: int = _core.PROTOCOL_MAX_SAMPLES_PER_BATCH
 SYNC: bytes = _core.PROTOCOL_SYNC
 #: CommandAck.result values, in wire order (the firmware's AckResult).
 ACK_RESULTS = tuple(sorted(_core.PROTOCOL_ACK_RESULTS, key=lambda name: _core.PROTOCOL_ACK_RESULTS[name]))
+#: The discrete commands' names by code, 0 (stop) to MAX_DISCRETE_COMMAND (the firmware's kCommand*).
+DISCRETE_COMMANDS = tuple(sorted(_core.PROTOCOL_DISCRETE_COMMANDS, key=lambda n: _core.PROTOCOL_DISCRETE_COMMANDS[n]))
+MAX_DISCRETE_COMMAND: int = _core.PROTOCOL_MAX_DISCRETE_COMMAND
 #: Status.flags bits (the firmware's kStatus* constants).
 STATUS_WATCHDOG_TRIPPED: int = _core.PROTOCOL_STATUS_FLAGS["WATCHDOG_TRIPPED"]
 STATUS_KEY_REQUIRED: int = _core.PROTOCOL_STATUS_FLAGS["KEY_REQUIRED"]
@@ -92,6 +101,50 @@ MAX_KEY_SIZE: int = _core.PROTOCOL_MAX_KEY_SIZE
 #: ``encoder_period``, ``sample_interval`` (s), ``text_max_distance`` (m), ...
 ROBOT: Dict[str, float] = {k: float(f"{v:.7g}") for k, v in _core.ROBOT_DEFAULTS.items()}  # float32 on the robot
 _MAX_RANGE: float = _core.PROTOCOL_MAX_DISTANCE  # m, the largest distance the wire holds
+
+
+@dataclass(frozen=True)
+class Field:
+    """One payload field as the firmware's message table describes it (``messages.hpp``).
+
+    ``name`` is the firmware's struct member, ``view`` the field's name here, ``wire`` its
+    type on the wire (u8, u16, u32, u64, i32, f32) and ``size`` its bytes; the view is the
+    wire value / ``scale`` in ``unit`` (or a value named by the list ``unit`` names); ``min``
+    and ``max`` are the wire values allowed, both included."""
+
+    name: str
+    view: str
+    wire: str
+    size: int
+    scale: float
+    unit: str
+    min: Union[int, float]
+    max: Union[int, float]
+
+
+@dataclass(frozen=True)
+class MessageSpec:
+    """One message of the firmware's table: its ``type`` byte, the view class ``name``, the
+    ``layout`` (``fixed``; ``command``: fields then an optional tag; ``batch``: fields, the
+    first a count, then that many SAMPLE_FIELDS records), the fields' total ``size``."""
+
+    type: int
+    name: str
+    snake: str
+    layout: str
+    size: int
+    fields: Tuple[Field, ...]
+
+
+#: The firmware's message table, by message name (MESSAGE_TYPES's keys), in type order.
+MESSAGES: Dict[str, MessageSpec] = {
+    name: MessageSpec(**{**spec, "fields": tuple(Field(**f) for f in spec["fields"])})
+    for name, spec in sorted(_core.PROTOCOL_MESSAGES.items(), key=lambda item: item[1]["type"])
+}
+#: The fields of one LiDAR sample in a LIDAR_SAMPLES batch.
+SAMPLE_FIELDS: Tuple[Field, ...] = tuple(Field(**f) for f in _core.PROTOCOL_SAMPLE_FIELDS)
+_SAMPLE = {f.view: f for f in SAMPLE_FIELDS}
+_BATCH = {f.view: f for f in MESSAGES["LIDAR_SAMPLES"].fields}
 
 
 @dataclass(frozen=True)
@@ -210,18 +263,7 @@ class Pong(Message):
         return ((self.robot_receive_us - self.host_send_us) + (self.time_us - host_receive_us)) / 2.0
 
 
-_CLASSES = {
-    MESSAGE_TYPES["LIDAR_SAMPLES"]: LidarSamples,
-    MESSAGE_TYPES["GYRO"]: Gyro,
-    MESSAGE_TYPES["ENCODERS"]: Encoders,
-    MESSAGE_TYPES["STATUS"]: Status,
-    MESSAGE_TYPES["COMMAND_DISCRETE"]: DiscreteCommand,
-    MESSAGE_TYPES["COMMAND_VELOCITY"]: VelocityCommand,
-    MESSAGE_TYPES["HEARTBEAT"]: Heartbeat,
-    MESSAGE_TYPES["COMMAND_ACK"]: CommandAck,
-    MESSAGE_TYPES["PING"]: Ping,
-    MESSAGE_TYPES["PONG"]: Pong,
-}
+_CLASSES = {spec.type: globals()[spec.name] for spec in MESSAGES.values()}
 _TYPE_OF = {cls: t for t, cls in _CLASSES.items()}
 
 
@@ -286,10 +328,27 @@ def _u64(value: Any, name: str) -> int:
     return int(value)
 
 
-def _finite(value: Any, name: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number ({unit}), got {value!r}")
-    return float(value)
+def _wire_value(f: Field, value: Any) -> Union[int, float]:
+    """``value``, in the field's view units, as its wire value; ValueError outside the field's
+    range as the firmware's table gives it."""
+    if f.wire == "f32" or f.scale != 1:
+        lo, hi = f.min / f.scale, f.max / f.scale
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+            raise ValueError(f"{f.view} must be a finite number ({f.unit}), got {value!r}")
+        if not lo <= value <= hi:
+            raise ValueError(f"{f.view} must be in [{lo:g}, {hi:g}] {f.unit}, got {value!r}")
+        return float(value) if f.wire == "f32" else int(round(value * f.scale))
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not f.min <= value <= f.max:
+        raise ValueError(f"{f.view} must be a whole number in [{f.min}, {f.max}] ({f.unit}), got {value!r}")
+    return int(value)
+
+
+def _encode(name: str, seq: int, time_us: int, key: Optional[bytes] = None, **views: Any) -> bytes:
+    """A frame of message ``name`` from its fields' views, checked against the firmware's table."""
+    spec = MESSAGES[name]
+    seq, time_us = _u32(seq, "seq"), _u64(time_us, "time_us")
+    values = tuple(_wire_value(f, views[f.view]) for f in spec.fields)
+    return _core.encode_message(spec.type, seq, time_us, values, _key(key))
 
 
 def _key(key: Optional[bytes]) -> Optional[bytes]:
@@ -303,8 +362,8 @@ def _key(key: Optional[bytes]) -> Optional[bytes]:
 def encode_lidar_samples(
     seq: int, time_us: int, angles, ranges, quality=None, revolution_start=None, sample_interval_us: int = 0
 ) -> bytes:
-    """A LIDAR_SAMPLES frame. angles: rad (wrapped); ranges: m in [0, 16.38] (0 = no return);
-    quality: 0..255 (default 255 where ranges > 0, else 0); at most 170 samples."""
+    """A LIDAR_SAMPLES frame. angles: rad (wrapped); ranges: m in [0, 16.38375] (0 = no return);
+    quality: 0..255 (default 255 where ranges > 0, else 0); at most MAX_SAMPLES_PER_BATCH (170)."""
     a = as_vector(angles, "angles", finite=True)
     r = as_vector(ranges, "ranges", finite=True)
     if r.shape != a.shape:
@@ -313,40 +372,34 @@ def encode_lidar_samples(
         raise ValueError(f"at most {MAX_SAMPLES_PER_BATCH} samples per batch, got {a.size}")
     if (r < 0).any() or (r > _MAX_RANGE).any():
         raise ValueError(f"ranges must be in [0, {_MAX_RANGE}] m")
-    q = np.where(r > 0, 255, 0).astype(np.uint8) if quality is None else np.asarray(quality)
-    if q.shape != a.shape or (q.size and (q.min() < 0 or q.max() > 255)):
-        raise ValueError("quality must be integers 0..255 with the shape of angles")
+    qf = _SAMPLE["quality"]
+    q = np.where(r > 0, qf.max, 0).astype(np.uint8) if quality is None else np.asarray(quality)
+    if q.shape != a.shape or (q.size and (q.min() < qf.min or q.max() > qf.max)):
+        raise ValueError(f"quality must be integers {qf.min}..{qf.max} with the shape of angles")
     s = np.zeros(a.shape, dtype=bool) if revolution_start is None else np.asarray(revolution_start, dtype=bool)
     if s.shape != a.shape:
         raise ValueError("revolution_start must have the shape of angles")
-    if not 0 <= int(sample_interval_us) <= 65535:
-        raise ValueError(f"sample_interval_us must be in [0, 65535], got {sample_interval_us}")
-    return _core.encode_lidar_samples(
-        _u32(seq, "seq"), _u64(time_us, "time_us"), a, r, q.astype(np.uint8), s, int(sample_interval_us)
-    )
+    interval = _wire_value(_BATCH["sample_interval_us"], int(sample_interval_us))
+    return _core.encode_lidar_samples(_u32(seq, "seq"), _u64(time_us, "time_us"), a, r, q.astype(np.uint8), s, interval)
 
 
 def encode_gyro(seq: int, time_us: int, rate: float, yaw: float) -> bytes:
     """A GYRO frame: rate in rad/s, yaw in rad."""
-    return _core.encode_gyro(
-        _u32(seq, "seq"), _u64(time_us, "time_us"), _finite(rate, "rate", "rad/s"), _finite(yaw, "yaw", "rad")
-    )
+    return _encode("GYRO", seq, time_us, rate=rate, yaw=yaw)
 
 
 def encode_encoders(
     seq: int, time_us: int, left_ticks: int, right_ticks: int, left_rpm: float, right_rpm: float
 ) -> bytes:
     """An ENCODERS frame: cumulative signed ticks (int32) and RPM."""
-    for v, n in ((left_ticks, "left_ticks"), (right_ticks, "right_ticks")):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not -(2**31) <= v < 2**31:
-            raise ValueError(f"{n} must be a 32-bit signed whole number, got {v!r}")
-    return _core.encode_encoders(
-        _u32(seq, "seq"),
-        _u64(time_us, "time_us"),
-        int(left_ticks),
-        int(right_ticks),
-        _finite(left_rpm, "left_rpm", "RPM"),
-        _finite(right_rpm, "right_rpm", "RPM"),
+    return _encode(
+        "ENCODERS",
+        seq,
+        time_us,
+        left_ticks=left_ticks,
+        right_ticks=right_ticks,
+        left_rpm=left_rpm,
+        right_rpm=right_rpm,
     )
 
 
@@ -362,42 +415,40 @@ def encode_status(
     auth_failures: int = 0,
 ) -> bytes:
     """A STATUS frame; scan_rate in Hz (sent in 0.01 Hz)."""
-    rate = _finite(scan_rate, "scan_rate", "Hz")
-    if not 0 <= rate <= 655.35:
-        raise ValueError(f"scan_rate must be in [0, 655.35] Hz, got {scan_rate}")
-    for v, n in ((command, "command"), (flags, "flags")):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 0 <= v <= 255:
-            raise ValueError(f"{n} must be a whole number 0..255, got {v!r}")
-    return _core.encode_status(
-        _u32(seq, "seq"),
-        _u64(time_us, "time_us"),
-        int(command),
-        int(flags),
-        int(round(rate * 100)),
-        _u32(rx_frames, "rx_frames"),
-        _u32(rx_crc_errors, "rx_crc_errors"),
-        _u32(rx_dropped_bytes, "rx_dropped_bytes"),
-        _u32(auth_failures, "auth_failures"),
+    return _encode(
+        "STATUS",
+        seq,
+        time_us,
+        command=command,
+        flags=flags,
+        scan_rate=scan_rate,
+        rx_frames=rx_frames,
+        rx_crc_errors=rx_crc_errors,
+        rx_dropped_bytes=rx_dropped_bytes,
+        auth_failures=auth_failures,
     )
 
 
 def encode_discrete_command(seq: int, time_us: int, command: int, key: Optional[bytes] = None) -> bytes:
     """A COMMAND_DISCRETE frame (0 stop .. 4 right), with an HMAC tag when ``key`` is given."""
-    if isinstance(command, bool) or not isinstance(command, numbers.Integral) or not 0 <= command <= 4:
-        raise ValueError(f"command must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {command!r}")
-    return _core.encode_discrete_command(_u32(seq, "seq"), _u64(time_us, "time_us"), int(command), _key(key))
+    if (
+        isinstance(command, bool)
+        or not isinstance(command, numbers.Integral)
+        or command not in range(len(DISCRETE_COMMANDS))
+    ):
+        names = ", ".join(f"{i} ({n})" for i, n in enumerate(DISCRETE_COMMANDS))
+        raise ValueError(f"command must be one of {names}, got {command!r}")
+    return _encode("COMMAND_DISCRETE", seq, time_us, key, command=command)
 
 
 def encode_velocity_command(seq: int, time_us: int, v: float, omega: float, key: Optional[bytes] = None) -> bytes:
     """A COMMAND_VELOCITY frame: v in m/s, omega in rad/s; tagged when ``key`` is given."""
-    return _core.encode_velocity_command(
-        _u32(seq, "seq"), _u64(time_us, "time_us"), _finite(v, "v", "m/s"), _finite(omega, "omega", "rad/s"), _key(key)
-    )
+    return _encode("COMMAND_VELOCITY", seq, time_us, key, v=v, omega=omega)
 
 
 def encode_heartbeat(seq: int, time_us: int, key: Optional[bytes] = None) -> bytes:
     """A HEARTBEAT frame; tagged when ``key`` is given."""
-    return _core.encode_heartbeat(_u32(seq, "seq"), _u64(time_us, "time_us"), _key(key))
+    return _encode("HEARTBEAT", seq, time_us, key)
 
 
 def encode_command_ack(
@@ -409,25 +460,17 @@ def encode_command_ack(
         raise ValueError(f"result must be one of {ACK_RESULTS}, got {result!r}")
     if acked_type not in _CLASSES:
         raise ValueError(f"acked_type must be a message type, got {acked_type!r}")
-    return _core.encode_command_ack(
-        _u32(seq, "seq"), _u64(time_us, "time_us"), _u32(acked_seq, "acked_seq"), int(acked_type), int(code)
-    )
+    return _encode("COMMAND_ACK", seq, time_us, acked_seq=acked_seq, acked_type=acked_type, result=code)
 
 
 def encode_ping(seq: int, time_us: int, host_send_us: Optional[int] = None) -> bytes:
     """A PING frame carrying the host's send time (defaults to time_us)."""
-    t = _u64(time_us, "time_us")
-    return _core.encode_ping(_u32(seq, "seq"), t, t if host_send_us is None else _u64(host_send_us, "host_send_us"))
+    return _encode("PING", seq, time_us, host_send_us=time_us if host_send_us is None else host_send_us)
 
 
 def encode_pong(seq: int, time_us: int, host_send_us: int, robot_receive_us: int) -> bytes:
     """A PONG frame: the ping's host time echoed and the robot's receive time; time_us = send time."""
-    return _core.encode_pong(
-        _u32(seq, "seq"),
-        _u64(time_us, "time_us"),
-        _u64(host_send_us, "host_send_us"),
-        _u64(robot_receive_us, "robot_receive_us"),
-    )
+    return _encode("PONG", seq, time_us, host_send_us=host_send_us, robot_receive_us=robot_receive_us)
 
 
 class CommandGuard:

@@ -13,6 +13,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "lidarmap_fw/messages.hpp"
+
 namespace lidarmap_fw {
 
 const uint8_t kSync0 = 0xEB;
@@ -25,17 +27,11 @@ const size_t kMaxPayload = 1024;
 const size_t kMaxFrameSize = kMaxPayload + kFrameOverhead;
 const size_t kTagSize = 32;  // HMAC-SHA256 tag on motion commands when a key is set
 
+// The message types, kMsg##Kind (messages.hpp).
 enum MessageType {
-  kMsgLidarSamples = 0x01,
-  kMsgGyro = 0x02,
-  kMsgEncoders = 0x03,
-  kMsgStatus = 0x04,
-  kMsgCommandDiscrete = 0x10,
-  kMsgCommandVelocity = 0x11,
-  kMsgCommandAck = 0x12,
-  kMsgHeartbeat = 0x20,
-  kMsgPing = 0x21,
-  kMsgPong = 0x22
+#define LIDARMAP_FW_TYPE(NAME, Kind, code, ...) kMsg##Kind = code,
+  LIDARMAP_FW_MESSAGES(LIDARMAP_FW_TYPE)
+#undef LIDARMAP_FW_TYPE
 };
 
 struct FrameHeader {
@@ -111,117 +107,116 @@ class FrameDecoderWithBuffer : public FrameDecoder {
 };
 
 // ---------------------------------------------------------------- message payloads
-// Every payload has a fixed layout (PROTOCOL.md gives it byte by byte). encode_* write a
-// payload into `out` and return its length (0 if it does not fit); decode_* return false
-// on a payload of the wrong length or with values out of their range.
+// Every payload has the layout messages.hpp lists (PROTOCOL.md gives it byte by byte), and
+// everything below is generated from that list. Per message: a struct Name##Msg of its
+// fields (and `tag` for commands); encode_##snake writes the payload into `out` and returns
+// its length (0 if it does not fit or a field is out of its range); decode_##snake returns
+// false on a payload of the wrong length or with a value out of its range.
 
-// One LiDAR sample as it travels: angle in 1/65536 turn, distance in 1/4 mm (as the X4).
+// The C type of each wire type, and its size.
+namespace wire_type {
+typedef uint8_t u8;
+typedef uint16_t u16;
+typedef uint32_t u32;
+typedef uint64_t u64;
+typedef int32_t i32;
+typedef float f32;
+}  // namespace wire_type
+namespace wire_size {
+const size_t u8 = 1, u16 = 2, u32 = 4, u64 = 8, i32 = 4, f32 = 4;
+}  // namespace wire_size
+
+#define LIDARMAP_FW_MEMBER(wire, name, ...) wire_type::wire name;
+#define LIDARMAP_FW_ADD_SIZE(wire, ...) +wire_size::wire
+#define LIDARMAP_FW_MSG_TAG_fixed
+#define LIDARMAP_FW_MSG_TAG_batch
+#define LIDARMAP_FW_MSG_TAG_command const uint8_t* tag;  // null (no key), or kTagSize bytes of HMAC-SHA256 (auth.hpp)
+#define LIDARMAP_FW_MSG_STRUCT(NAME, Kind, code, Name, snake, layout, FIELDS) \
+  struct Name##Msg {                                                            \
+    FIELDS(LIDARMAP_FW_MEMBER)                                                  \
+    LIDARMAP_FW_MSG_TAG_##layout                                                \
+  };                                                                            \
+  const size_t k##Name##FieldsSize = 0 FIELDS(LIDARMAP_FW_ADD_SIZE);
+LIDARMAP_FW_MESSAGES(LIDARMAP_FW_MSG_STRUCT)
+#undef LIDARMAP_FW_MSG_STRUCT
+
+// One LiDAR sample as it travels (LIDARMAP_FW_SAMPLE_FIELDS).
 struct WireSample {
-  uint16_t angle;     // 0..65535 = [0, 360) degrees
-  uint16_t distance;  // 1/4 mm, 0 = no return
-  uint8_t quality;    // 0..255, 0 = invalid (the X4 reports no intensity: 0 or 255)
-  uint8_t flags;      // bit 0: first sample of a revolution (X4 zero packet)
+  LIDARMAP_FW_SAMPLE_FIELDS(LIDARMAP_FW_MEMBER)
 };
-const uint8_t kSampleRevolutionStart = 0x01;
-const size_t kLidarBatchHeaderSize = 4;  // u16 count, u16 sample interval us
-const size_t kWireSampleSize = 6;
+const size_t kLidarBatchHeaderSize = kLidarSamplesFieldsSize;  // u16 count, u16 sample interval us
+const size_t kWireSampleSize = 0 LIDARMAP_FW_SAMPLE_FIELDS(LIDARMAP_FW_ADD_SIZE);
 const size_t kMaxSamplesPerBatch = (kMaxPayload - kLidarBatchHeaderSize) / kWireSampleSize;
 
+#define LIDARMAP_FW_CONSTANT(NAME, Name, value) kAck##Name = value,
+enum AckResult { LIDARMAP_FW_ACK_RESULTS(LIDARMAP_FW_CONSTANT) };
+#undef LIDARMAP_FW_CONSTANT
+#define LIDARMAP_FW_CONSTANT(prefix, NAME, Name, value) const uint8_t k##prefix##Name = value;
+#define LIDARMAP_FW_COMMAND_CONSTANT(NAME, Name, value) LIDARMAP_FW_CONSTANT(Command, NAME, Name, value)
+#define LIDARMAP_FW_STATUS_CONSTANT(NAME, Name, value) LIDARMAP_FW_CONSTANT(Status, NAME, Name, value)
+#define LIDARMAP_FW_SAMPLE_CONSTANT(NAME, Name, value) LIDARMAP_FW_CONSTANT(Sample, NAME, Name, value)
+LIDARMAP_FW_DISCRETE_COMMANDS(LIDARMAP_FW_COMMAND_CONSTANT)
+LIDARMAP_FW_STATUS_FLAGS(LIDARMAP_FW_STATUS_CONSTANT)
+LIDARMAP_FW_SAMPLE_FLAGS(LIDARMAP_FW_SAMPLE_CONSTANT)
+#undef LIDARMAP_FW_COMMAND_CONSTANT
+#undef LIDARMAP_FW_STATUS_CONSTANT
+#undef LIDARMAP_FW_SAMPLE_CONSTANT
+#undef LIDARMAP_FW_CONSTANT
+// The lists are numbered 0, 1, ... in order (static_asserts in protocol.cpp).
+#define LIDARMAP_FW_COUNT(...) +1
+const uint8_t kAckResultCount = 0 LIDARMAP_FW_ACK_RESULTS(LIDARMAP_FW_COUNT);
+const uint8_t kMaxDiscreteCommand = 0 LIDARMAP_FW_DISCRETE_COMMANDS(LIDARMAP_FW_COUNT) - 1;
+#undef LIDARMAP_FW_COUNT
+
+// encode_##snake and decode_##snake; a batch's encoder takes its m.count samples as well.
+#define LIDARMAP_FW_ENCODE_EXTRA_fixed
+#define LIDARMAP_FW_ENCODE_EXTRA_command
+#define LIDARMAP_FW_ENCODE_EXTRA_batch , const WireSample* samples
+#define LIDARMAP_FW_MSG_CODEC(NAME, Kind, code, Name, snake, layout, FIELDS)                                \
+  size_t encode_##snake(uint8_t* out, size_t cap, const Name##Msg& m LIDARMAP_FW_ENCODE_EXTRA_##layout); \
+  bool decode_##snake(const uint8_t* p, size_t len, Name##Msg* m);
+LIDARMAP_FW_MESSAGES(LIDARMAP_FW_MSG_CODEC)
+#undef LIDARMAP_FW_MSG_CODEC
+
+// Whether a type is a command (layout command: a body, then a tag when a key is set), and
+// the authenticated body of its payload: its bytes before the tag (0 for other types).
+bool is_command(uint8_t type);
+size_t command_body_size(uint8_t type);
+
+// LiDAR samples: angle in 1/65536 turn, distance in 1/4 mm (as the X4).
 uint16_t angle_to_wire(double radians);          // wrapped into [0, 2 pi)
 double angle_from_wire(uint16_t angle);          // radians in [0, 2 pi)
 uint16_t distance_to_wire(double metres);        // rounded to 1/4 mm, saturates at 65535
 double distance_from_wire(uint16_t distance);    // metres
 
-size_t encode_lidar_samples(uint8_t* out, size_t cap, const WireSample* samples, size_t count,
-                            uint16_t sample_interval_us);
-// Validates a LiDAR payload; sample i is then read with lidar_sample(payload, i).
-bool decode_lidar_header(const uint8_t* payload, size_t len, uint16_t* count, uint16_t* sample_interval_us);
+// Sample i of a payload decode_lidar_samples accepted.
 WireSample lidar_sample(const uint8_t* payload, size_t i);
 
-struct GyroMsg {
-  float rate;  // rad/s about z, bias removed
-  float yaw;   // rad, integrated, in [0, 2 pi)
-};
-size_t encode_gyro(uint8_t* out, size_t cap, const GyroMsg& m);
-bool decode_gyro(const uint8_t* p, size_t len, GyroMsg* m);
-
-struct EncodersMsg {
-  int32_t left_ticks;   // cumulative, signed by the commanded direction
-  int32_t right_ticks;
-  float left_rpm;       // eq. 10, signed
-  float right_rpm;
-};
-size_t encode_encoders(uint8_t* out, size_t cap, const EncodersMsg& m);
-bool decode_encoders(const uint8_t* p, size_t len, EncodersMsg* m);
-
-const uint8_t kStatusWatchdogTripped = 0x01;
-const uint8_t kStatusKeyRequired = 0x02;
-const uint8_t kStatusLidarOk = 0x04;
-const uint8_t kStatusGyroOk = 0x08;
-const uint8_t kStatusGyroCalibrating = 0x10;
-const uint8_t kStatusObserver = 0x20;  // to this client: another client drives the robot
-struct StatusMsg {
-  uint8_t command;              // active discrete command 0..4, 0xFF for a (v, w) command
-  uint8_t flags;                // kStatus* bits
-  uint16_t scan_rate_centihz;   // LiDAR revolutions per 100 s, 0 if unknown
-  uint32_t rx_frames;
-  uint32_t rx_crc_errors;
-  uint32_t rx_dropped_bytes;
-  uint32_t auth_failures;
-};
-size_t encode_status(uint8_t* out, size_t cap, const StatusMsg& m);
-bool decode_status(const uint8_t* p, size_t len, StatusMsg* m);
-
-// Motion commands. `tag` is null (no key) or 32 bytes of HMAC-SHA256 (see auth.hpp).
-const uint8_t kCommandStop = 0, kCommandForward = 1, kCommandBackward = 2, kCommandLeft = 3, kCommandRight = 4;
-const uint8_t kMaxDiscreteCommand = 4;
-struct DiscreteCommandMsg {
-  uint8_t command;
-  const uint8_t* tag;
-};
-struct VelocityCommandMsg {
-  float v;      // m/s, forward positive
-  float omega;  // rad/s, counter-clockwise positive
-  const uint8_t* tag;
-};
-struct HeartbeatMsg {
-  const uint8_t* tag;
-};
-size_t encode_discrete_command(uint8_t* out, size_t cap, uint8_t command, const uint8_t* tag);
-bool decode_discrete_command(const uint8_t* p, size_t len, DiscreteCommandMsg* m);
-size_t encode_velocity_command(uint8_t* out, size_t cap, float v, float omega, const uint8_t* tag);
-bool decode_velocity_command(const uint8_t* p, size_t len, VelocityCommandMsg* m);
-size_t encode_heartbeat(uint8_t* out, size_t cap, const uint8_t* tag);
-bool decode_heartbeat(const uint8_t* p, size_t len, HeartbeatMsg* m);
-// The authenticated body of a command payload: its bytes before the tag.
-size_t command_body_size(uint8_t type);
-
-enum AckResult {
-  kAckAccepted = 0,
-  kAckMissingTag = 1,
-  kAckBadTag = 2,
-  kAckReplay = 3,
-  kAckInvalid = 4,
-  kAckNotDriver = 5  // the sender is an observer: another client drives the robot
-};
-struct CommandAckMsg {
-  uint32_t acked_seq;
-  uint8_t acked_type;
-  uint8_t result;  // AckResult
-};
-size_t encode_command_ack(uint8_t* out, size_t cap, const CommandAckMsg& m);
-bool decode_command_ack(const uint8_t* p, size_t len, CommandAckMsg* m);
-
-struct PingMsg {
-  uint64_t host_send_us;
-};
-struct PongMsg {
-  uint64_t host_send_us;      // echoed from the ping
-  uint64_t robot_receive_us;  // robot clock when the ping arrived; the frame's clock is its send time
-};
-size_t encode_ping(uint8_t* out, size_t cap, const PingMsg& m);
-bool decode_ping(const uint8_t* p, size_t len, PingMsg* m);
-size_t encode_pong(uint8_t* out, size_t cap, const PongMsg& m);
-bool decode_pong(const uint8_t* p, size_t len, PongMsg* m);
+// The same codec with the fields as arguments.
+inline size_t encode_lidar_samples(uint8_t* out, size_t cap, const WireSample* samples, size_t count,
+                                   uint16_t sample_interval_us) {
+  if (count > kMaxSamplesPerBatch) return 0;
+  const LidarSamplesMsg m = {static_cast<uint16_t>(count), sample_interval_us};
+  return encode_lidar_samples(out, cap, m, samples);
+}
+inline bool decode_lidar_header(const uint8_t* payload, size_t len, uint16_t* count, uint16_t* sample_interval_us) {
+  LidarSamplesMsg m;
+  if (!decode_lidar_samples(payload, len, &m)) return false;
+  *count = m.count;
+  *sample_interval_us = m.sample_interval_us;
+  return true;
+}
+inline size_t encode_discrete_command(uint8_t* out, size_t cap, uint8_t command, const uint8_t* tag) {
+  const DiscreteCommandMsg m = {command, tag};
+  return encode_discrete_command(out, cap, m);
+}
+inline size_t encode_velocity_command(uint8_t* out, size_t cap, float v, float omega, const uint8_t* tag) {
+  const VelocityCommandMsg m = {v, omega, tag};
+  return encode_velocity_command(out, cap, m);
+}
+inline size_t encode_heartbeat(uint8_t* out, size_t cap, const uint8_t* tag) {
+  const HeartbeatMsg m = {tag};
+  return encode_heartbeat(out, cap, m);
+}
 
 }  // namespace lidarmap_fw
