@@ -18,6 +18,8 @@ import sys
 import time
 from typing import Callable, List, Optional
 
+from .wire import DISCRETE_COMMANDS
+
 __all__ = ["KEY_CODES", "KeyDriver", "TerminalKeys"]
 
 #: Key name (matplotlib's and the terminal's) -> thesis command.
@@ -35,7 +37,7 @@ KEY_CODES = {
     "escape": 0,
     "esc": 0,
 }
-_NAMES = {0: "stop", 1: "forward", 2: "backward", 3: "left", 4: "right"}
+_NAMES = dict(enumerate(DISCRETE_COMMANDS))  # the firmware's names, by code
 _ESCAPES = {
     "[A": "up",
     "[B": "down",

@@ -72,7 +72,7 @@ _log = logging.getLogger(__name__)
 MIN_RATE, MAX_RATE = 0.01, 20.0
 #: Bytes that may wait for a slow client before it is dropped.
 MAX_OUTBOX = 1 << 20
-_WATCHDOG = 0.5  # s, PROTOCOL.md
+_WATCHDOG: float = _core.ROBOT_DEFAULTS["watchdog"]  # s, the firmware's (PROTOCOL.md)
 _MAX_WATCHDOG = 60.0  # s
 _SEND_TIMEOUT = 2.0  # s a client's output may stay blocked
 _SNDBUF = 64 * 1024  # bytes of kernel buffer per client: a stalled one is seen early

@@ -18,6 +18,7 @@ from typing import List, Tuple
 import numpy as np
 
 from ..sim.sensors import wrap_2pi
+from .wire import _COMMAND_CHOICES, MAX_DISCRETE_COMMAND
 
 __all__ = [
     "MAX_LINE",
@@ -51,8 +52,8 @@ def bearing_to_x4(bearing: np.ndarray) -> np.ndarray:
 
 def command_code(code: int) -> int:
     """``code`` as a thesis command 0..4 (int); a ValueError naming it otherwise."""
-    if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= 4:
-        raise ValueError(f"code must be 0 (stop), 1 (forward), 2 (backward), 3 (left) or 4 (right), got {code!r}")
+    if isinstance(code, bool) or not isinstance(code, (int, np.integer)) or not 0 <= int(code) <= MAX_DISCRETE_COMMAND:
+        raise ValueError(f"code must be {_COMMAND_CHOICES}, got {code!r}")
     return int(code)
 
 

@@ -83,6 +83,8 @@ ACK_RESULTS = tuple(sorted(_core.PROTOCOL_ACK_RESULTS, key=lambda name: _core.PR
 #: The discrete commands' names by code, 0 (stop) to MAX_DISCRETE_COMMAND (the firmware's kCommand*).
 DISCRETE_COMMANDS = tuple(sorted(_core.PROTOCOL_DISCRETE_COMMANDS, key=lambda n: _core.PROTOCOL_DISCRETE_COMMANDS[n]))
 MAX_DISCRETE_COMMAND: int = _core.PROTOCOL_MAX_DISCRETE_COMMAND
+_named = [f"{i} ({name})" for i, name in enumerate(DISCRETE_COMMANDS)]
+_COMMAND_CHOICES = ", ".join(_named[:-1]) + " or " + _named[-1]  # "0 (stop), ... or 4 (right)"
 #: Status.flags bits (the firmware's kStatus* constants).
 STATUS_WATCHDOG_TRIPPED: int = _core.PROTOCOL_STATUS_FLAGS["WATCHDOG_TRIPPED"]
 STATUS_KEY_REQUIRED: int = _core.PROTOCOL_STATUS_FLAGS["KEY_REQUIRED"]
@@ -436,8 +438,7 @@ def encode_discrete_command(seq: int, time_us: int, command: int, key: Optional[
         or not isinstance(command, numbers.Integral)
         or command not in range(len(DISCRETE_COMMANDS))
     ):
-        names = ", ".join(f"{i} ({n})" for i, n in enumerate(DISCRETE_COMMANDS))
-        raise ValueError(f"command must be one of {names}, got {command!r}")
+        raise ValueError(f"command must be {_COMMAND_CHOICES}, got {command!r}")
     return _encode("COMMAND_DISCRETE", seq, time_us, key, command=command)
 
 
