@@ -112,7 +112,8 @@ CXX_FILES = $(shell git ls-files 'cpp/*.cpp' 'cpp/*.hpp' 'python/bindings/*.cpp'
                 'firmware/*.cpp' 'firmware/*.hpp' 'firmware/*.h' 'firmware/*.ino' 2>/dev/null)
 LINT_FORMAT_FILES ?= \
   cpp/include/lidarmap/se2.hpp cpp/include/lidarmap/types.hpp cpp/include/lidarmap/kdtree.hpp \
-  cpp/tests/synthetic.hpp cpp/tests/test_kdtree.cpp cpp/tests/test_raycast.cpp
+  cpp/tests/synthetic.hpp cpp/tests/test_kdtree.cpp cpp/tests/test_raycast.cpp \
+  firmware/lib/src/lidarmap_fw/messages.hpp
 LINT_CXX = $(filter-out %.py,$(LINT_FORMAT_FILES))
 
 lint: setup

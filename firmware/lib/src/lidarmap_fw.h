@@ -7,6 +7,7 @@
 #include "lidarmap_fw/crc32.hpp"
 #include "lidarmap_fw/encoder.hpp"
 #include "lidarmap_fw/gyro.hpp"
+#include "lidarmap_fw/messages.hpp"
 #include "lidarmap_fw/motor.hpp"
 #include "lidarmap_fw/protocol.hpp"
 #include "lidarmap_fw/robot.hpp"
