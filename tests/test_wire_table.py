@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lidarmap import _core
 from lidarmap.link import wire as P
 
 T = P.MESSAGE_TYPES
@@ -204,7 +205,7 @@ def test_every_message_type_encodes_as_the_table_says():
                 d = rng.integers(0, 65536, n)
                 q = rng.integers(0, 256, n)
                 start = rng.random(n) < 0.1
-                flags = start * P._core.PROTOCOL_SAMPLE_FLAGS["REVOLUTION_START"]
+                flags = start * _core.PROTOCOL_SAMPLE_FLAGS["REVOLUTION_START"]
                 records = zip(a, d, q, flags)
                 want_payload = _pack(spec.fields, (n, interval)) + b"".join(
                     _pack(P.SAMPLE_FIELDS, [int(x) for x in r]) for r in records

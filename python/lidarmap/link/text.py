@@ -18,7 +18,7 @@ from typing import List, Tuple
 import numpy as np
 
 from ..sim.sensors import wrap_2pi
-from .wire import _COMMAND_CHOICES, MAX_DISCRETE_COMMAND
+from ._wire_table import _COMMAND_CHOICES, MAX_DISCRETE_COMMAND
 
 __all__ = [
     "MAX_LINE",
