@@ -1,5 +1,7 @@
 // The firmware's portable codec and X4 decoder for the host (lidarmap.x4, lidarmap.protocol):
 // the very code the robot runs, so host and robot cannot disagree about the wire.
+// The frames' side (decoding into dicts, encode_message, PROTOCOL_MESSAGES) is generated from
+// the firmware's message table, lidarmap_fw/messages.hpp, as the firmware's codec is.
 // Each bound decoder serialises its calls with a mutex, always taken with the GIL released
 // (so two threads can never deadlock on it and the decoding itself runs without the GIL):
 // a decoder fed from several threads at once stays consistent and never crashes.

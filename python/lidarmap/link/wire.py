@@ -1,6 +1,9 @@
 """lidarmap's framed binary protocol (``firmware/PROTOCOL.md``, part B), host side.
 
-The codec is the robot firmware's own C++ (``firmware/lib/src/protocol.cpp``). A frame is
+The codec is the robot firmware's own C++ (``firmware/lib/src/protocol.cpp``), generated
+from the firmware's one description of every message (``lidarmap_fw/messages.hpp``), which
+is :data:`MESSAGES` here: the view classes below are tested against it and the encoders
+check their arguments by it. A frame is
 ``EB 90 | version | type | length u16 | seq u32 | time_us u64 | payload | CRC-32``, all
 little-endian, the CRC being zlib's over everything before it. On the wire LiDAR distances
 are 1/4 mm and angles 1/65536 turn; this API takes and returns SI units (m, rad, s, rad/s).
