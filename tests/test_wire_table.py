@@ -137,9 +137,14 @@ def test_named_values_are_the_firmwares():
     assert fields["COMMAND_ACK", "result"].max == len(P.ACK_RESULTS) - 1
     assert fields["COMMAND_DISCRETE", "command"].max == P.MAX_DISCRETE_COMMAND
     assert {f.unit for f in fields.values()} >= {"AckResult", "DiscreteCommand", "StatusFlag", "MessageType"}
-    from lidarmap.link import drive
+    from lidarmap.link import drive, server, text
 
+    # firmware constants the link uses come from the firmware, not typed again
     assert drive._NAMES == dict(enumerate(P.DISCRETE_COMMANDS))
+    assert server._WATCHDOG == _core.ROBOT_DEFAULTS["watchdog"] == 0.5
+    assert text.TEXT_MAX_DISTANCE_MM == 1000.0 * _core.ROBOT_DEFAULTS["text_max_distance"]
+    with pytest.raises(ValueError, match=r"code must be 0 \(stop\), .* or 4 \(right\)"):
+        text.command_code(P.MAX_DISCRETE_COMMAND + 1)
 
 
 def _encoder(spec):

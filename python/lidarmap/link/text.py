@@ -17,6 +17,7 @@ from typing import List, Tuple
 
 import numpy as np
 
+from .. import _core
 from ..sim.sensors import wrap_2pi
 from ._wire_table import _COMMAND_CHOICES, MAX_DISCRETE_COMMAND
 
@@ -34,8 +35,9 @@ __all__ = [
 #: Longest sample line accepted, bytes without the newline; the longest valid one,
 #: "359.98438,16383.75000,360.00000", has 31.
 MAX_LINE = 64
-#: The thesis's ESP32 sends only samples at most this far, mm (0 = no return included).
-TEXT_MAX_DISTANCE_MM = 1000.0
+#: The thesis's ESP32 sends only samples at most this far, mm (0 = no return included): the
+#: firmware's BridgeParams::text_max_distance_mm.
+TEXT_MAX_DISTANCE_MM: float = _core.ROBOT_DEFAULTS["text_max_distance"] * 1000.0
 _MAX_DISTANCE_MM = 65535 / 4.0  # the X4's distance field ends here
 _SAMPLE_LINE = "%.5f,%.5f,%.5f\n"
 
