@@ -147,6 +147,11 @@ struct WireSample {
 const size_t kLidarBatchHeaderSize = kLidarSamplesFieldsSize;  // u16 count, u16 sample interval us
 const size_t kWireSampleSize = 0 LIDARMAP_FW_SAMPLE_FIELDS(LIDARMAP_FW_ADD_SIZE);
 const size_t kMaxSamplesPerBatch = (kMaxPayload - kLidarBatchHeaderSize) / kWireSampleSize;
+#undef LIDARMAP_FW_MSG_TAG_command
+#undef LIDARMAP_FW_MSG_TAG_batch
+#undef LIDARMAP_FW_MSG_TAG_fixed
+#undef LIDARMAP_FW_ADD_SIZE
+#undef LIDARMAP_FW_MEMBER
 
 #define LIDARMAP_FW_CONSTANT(NAME, Name, value) kAck##Name = value,
 enum AckResult { LIDARMAP_FW_ACK_RESULTS(LIDARMAP_FW_CONSTANT) };
@@ -177,6 +182,9 @@ const uint8_t kMaxDiscreteCommand = 0 LIDARMAP_FW_DISCRETE_COMMANDS(LIDARMAP_FW_
   bool decode_##snake(const uint8_t* p, size_t len, Name##Msg* m);
 LIDARMAP_FW_MESSAGES(LIDARMAP_FW_MSG_CODEC)
 #undef LIDARMAP_FW_MSG_CODEC
+#undef LIDARMAP_FW_ENCODE_EXTRA_batch
+#undef LIDARMAP_FW_ENCODE_EXTRA_command
+#undef LIDARMAP_FW_ENCODE_EXTRA_fixed
 
 // Whether a type is a command (layout command: a body, then a tag when a key is set), and
 // the authenticated body of its payload: its bytes before the tag (0 for other types).
