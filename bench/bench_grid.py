@@ -9,7 +9,8 @@ maps are identical cell for cell.
 Then the grid's insert against the plain C++ loop (the textbook integer Bresenham walk over a
 dense buffer, bounds checked per cell: lidarmap._core.insert_plain), on the same scans in the
 same run: the insert timed with its Python call, the plain loop inside C++; the ratio per
-scan, and whether both give the same cells.
+scan, and whether both give the same cells. Also the default preset's ray model (obstacle
+band and hits winning within a scan) against the same plain loop.
 
 Then the growable grid: the same scans into a growable grid (which must give the same cells as
 the fixed one), and a walk of scans with 6 m range every 0.5 m along a 60 m path at 20 mm
@@ -37,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from thesis_grid import thesis_insert  # noqa: E402
 
 import lidarmap  # noqa: E402
+from lidarmap.core.defaults import DEFAULT_GRID  # noqa: E402
 
 SIZE = 4.0
 POSES = [(0.0, 0.0, 0.0), (0.3, -0.2, 0.6), (-0.4, 0.35, 2.2)]
@@ -89,10 +91,10 @@ def time_growable(scans, resolution: float, repeats: int) -> tuple[float, np.nda
     return statistics.median(times) * 1e3, np.asarray(grid.log_odds).copy()
 
 
-def time_against_plain(scans, resolution: float, size: float, repeats: int) -> tuple[float, float, bool]:
+def time_against_plain(scans, resolution: float, size: float, repeats: int, **model) -> tuple[float, float, bool]:
     """Seconds per pass over ``scans`` (the fastest of ``repeats``, passes interleaved): the grid's
-    insert called from Python, and the plain C++ loop timed in C++; and whether the two
-    buffers hold the same values."""
+    insert called from Python (with the ray ``model``'s options: band, band_per_m, hits_win),
+    and the plain C++ loop timed in C++; and whether the two buffers hold the same values."""
     from lidarmap import _core
 
     poses = np.array([p for p, _ in scans], dtype=np.float64)
@@ -100,7 +102,7 @@ def time_against_plain(scans, resolution: float, size: float, repeats: int) -> t
     l_occ, l_free = math.log(0.6 / 0.4), math.log(0.4 / 0.6)
     ours, plain = [], []
     for _ in range(repeats):
-        grid = lidarmap.OccupancyGrid(size, resolution)
+        grid = lidarmap.OccupancyGrid(size, resolution, **model)
         t0 = time.perf_counter()
         for pose, q in zip(poses, pts):
             grid.insert(pose, q)
@@ -126,22 +128,28 @@ def long_scans(rng: np.random.Generator, n: int = 40, beams: int = 361) -> list:
 
 def plain_table(scans, repeats: int) -> bool:
     print("\nThe insert (Python call included) against the plain C++ Bresenham loop, same rays; ms per scan\n")
-    print("| scans | cell | plain C++ loop (ms) | lidarmap insert (ms) | ratio | identical cells |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| scans | cell | ray model | plain C++ loop (ms) | lidarmap insert (ms) | ratio | identical cells |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     ok = True
+    long = long_scans(np.random.default_rng(3))
     cases = [
         ("room, 600 beams <= 1 m", scans, SIZE, 0.04),
         ("room, 600 beams <= 1 m", scans, SIZE, 0.01),
-        ("361 beams, 2-8 m", long_scans(np.random.default_rng(3)), 20.0, 0.05),
+        ("361 beams, 2-8 m", long, 20.0, 0.05),
     ]
-    for name, sc, size, res in cases:
-        ours, plain, same = time_against_plain(sc, res, size, repeats)
-        ok &= same
-        n = len(sc)
-        print(
-            f"| {name} | {res * 1000:.0f} mm | {plain / n * 1e3:.4f} | {ours / n * 1e3:.4f} | {ours / plain:.2f}x | "
-            f"{'yes' if same else 'NO'} |"
-        )
+    # The default preset's ray model (obstacle band, hits win) on the same rays: more work than
+    # Algorithm 1 (two passes), so its cells differ from the plain loop's by design.
+    band = {k: DEFAULT_GRID[k] for k in ("band", "band_per_m", "hits_win")}
+    for model, rows in (("Algorithm 1", cases), ("band, hits win", [cases[1], (*cases[2][:3], 0.02)])):
+        for name, sc, size, res in rows:
+            ours, plain, same = time_against_plain(sc, res, size, repeats, **({} if model == "Algorithm 1" else band))
+            if model == "Algorithm 1":
+                ok &= same
+            n = len(sc)
+            print(
+                f"| {name} | {res * 1000:.0f} mm | {model} | {plain / n * 1e3:.4f} | {ours / n * 1e3:.4f} | "
+                f"{ours / plain:.2f}x | {('yes' if same else 'NO') if model == 'Algorithm 1' else '(differ by design)'} |"
+            )
     return ok
 
 

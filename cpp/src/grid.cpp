@@ -5,6 +5,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <unordered_set>
 
 // a * b - c * d + e is rounded after every operation, as Python evaluates the thesis's
 // transform, so that both place a point in the same cell: no fused multiply-add (GCC does not
@@ -30,6 +31,10 @@ void check_options(const GridOptions& o) {
     throw std::invalid_argument("p_free must be in (0, 0.5), got " + fmt(o.p_free));
   if (!(o.clamp > 0.0) || !std::isfinite(o.clamp))
     throw std::invalid_argument("clamp must be positive and finite, got " + fmt(o.clamp));
+  if (!(o.band >= 0.0) || !std::isfinite(o.band))
+    throw std::invalid_argument("band must be >= 0 and finite (m), got " + fmt(o.band));
+  if (!(o.band_per_m >= 0.0) || !std::isfinite(o.band_per_m))
+    throw std::invalid_argument("band_per_m must be >= 0 and finite (m per m of range), got " + fmt(o.band_per_m));
   if (o.growable && !(o.max_size > 0.0))
     throw std::invalid_argument("max_size must be positive (m; +inf for no limit), got " + fmt(o.max_size));
 }
@@ -297,6 +302,165 @@ void OccupancyGrid::cast(Cell sensor, const std::vector<Cell>& ends, const std::
   }
 }
 
+std::int64_t OccupancyGrid::band_cells(Cell sensor, Cell end, double range) const {
+  const double alpha = options_.band + options_.band_per_m * range;
+  if (!(alpha > 0.0)) return 0;
+  const std::int64_t di = end.i - sensor.i, dj = end.j - sensor.j;
+  const std::int64_t dx = std::max(std::llabs(di), std::llabs(dj));
+  if (dx == 0) return 0;
+  // A step of the line covers hypot(di, dj) / dx cell sides along the ray.
+  const double step = resolution_ * std::hypot(static_cast<double>(di), static_cast<double>(dj)) / static_cast<double>(dx);
+  const double n = std::floor(0.5 * alpha / step + 1e-9);
+  return n >= static_cast<double>(dx) ? dx : static_cast<std::int64_t>(n);
+}
+
+void OccupancyGrid::cast_band(Cell sensor, const std::vector<Cell>& ends, const std::vector<char>& hit,
+                              const std::vector<std::int64_t>& band) {
+  if (ends.empty()) return;
+  const double lim = options_.clamp, l_occ = l_occ_, l_free = l_free_;
+  // The scan's box (global cells): it holds every ray whole. A fixed grid clips it to the view.
+  Cell lo = sensor, hi = sensor;
+  for (const Cell& e : ends) {
+    lo = {std::min(lo.i, e.i), std::min(lo.j, e.j)};
+    hi = {std::max(hi.i, e.i), std::max(hi.j, e.j)};
+  }
+  if (data_) {
+    lo = {std::max(lo.i, lo_.i), std::max(lo.j, lo_.j)};
+    hi = {std::min(hi.i, hi_.i), std::min(hi.j, hi_.j)};
+    if (lo.i > hi.i || lo.j > hi.j) return;  // no ray crosses the grid
+  } else {
+    reserve(lo, hi);
+  }
+  const std::int64_t H = hi.i - lo.i + 1, W = hi.j - lo.j + 1;
+  // The cell (box coordinates) of every storage: the dense buffer, or the tiles through a
+  // directory of those under the box (one pointer a tile), as cast() finds them.
+  const std::int64_t C = cols();
+  double* const buf = data_ ? data_->data() : nullptr;
+  const std::int64_t t_i0 = (lo.i + kMaxIndex) >> kTileShift, t_j0 = (lo.j + kMaxIndex) >> kTileShift;
+  const std::int64_t n_ti = ((hi.i + kMaxIndex) >> kTileShift) - t_i0 + 1;
+  const std::int64_t n_tj = ((hi.j + kMaxIndex) >> kTileShift) - t_j0 + 1;
+  constexpr std::int64_t kDirectory = std::int64_t(1) << 16;
+  const bool direct = !data_ && n_ti <= kDirectory / n_tj;
+  std::vector<double*> directory(direct ? static_cast<std::size_t>(n_ti * n_tj) : 0, nullptr);
+  auto tiled_at = [&](std::int64_t i, std::int64_t j) -> double* {
+    const std::int64_t ui = i + lo.i + kMaxIndex, uj = j + lo.j + kMaxIndex;
+    const std::int64_t ti = ui >> kTileShift, tj = uj >> kTileShift;
+    double* t;
+    if (direct) {
+      double*& d = directory[static_cast<std::size_t>((ti - t_i0) * n_tj + (tj - t_j0))];
+      if (!d) d = tile(static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj));
+      t = d;
+    } else {
+      t = tile(static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj));
+    }
+    return t + (ui & kTileMask) * kTileStride + (uj & kTileMask);
+  };
+  // The scan's hit cells: one byte a cell of the box's rows (a fixed grid's whole rows, so
+  // that a cell's mark and its log-odds share one offset), cleared again after the scan; or a
+  // set of cells for a box beyond kMarkCells (a stray far hit).
+  constexpr std::int64_t kMarkCells = std::int64_t(1) << 24;
+  const bool win = options_.hits_win;
+  const std::int64_t ms = buf ? C : W, mj = buf ? lo.j - lo_.j : 0;  // mark key = i * ms + j + mj
+  const bool dense_marks = win && H <= kMarkCells / ms;
+  std::unordered_set<std::int64_t> sparse_marks;
+  std::vector<std::int64_t> marked;
+  if (win) marked.reserve(ends.size() * 4);
+  if (dense_marks && marks_.size() < static_cast<std::size_t>(H * ms)) marks_.resize(static_cast<std::size_t>(H * ms), 0);
+  std::uint8_t* const marks = marks_.data();
+  const Cell s{sensor.i - lo.i, sensor.j - lo.j};
+  auto update = [lim](double* p, double delta) { *p = std::max(-lim, std::min(lim, *p + delta)); };
+  auto mark = [&](std::int64_t key) {
+    if (dense_marks) {
+      if (!marks[key]) {
+        marks[key] = 1;
+        marked.push_back(key);
+      }
+    } else {
+      sparse_marks.insert(key);
+    }
+  };
+  // Steps x0..x1 of the line from s to e, both in the box: visit(i * stride + j), the offset
+  // stepped as the package's loop steps (no clipping, one division a ray).
+  auto steps_inside = [&s](const Cell& e, std::int64_t x0, std::int64_t x1, std::int64_t stride, auto&& visit) {
+    const std::int64_t di = e.i - s.i, dj = e.j - s.j;
+    const bool major_i = (di < 0 ? -di : di) > (dj < 0 ? -dj : dj);
+    const std::int64_t si = di > 0 ? 1 : -1, sj = dj > 0 ? 1 : -1;
+    const std::int64_t dx = major_i ? si * di : sj * dj, dy = major_i ? sj * dj : si * di;
+    const std::int64_t pm = major_i ? si * stride : sj, pn = major_i ? sj : si * stride;
+    std::int64_t y = x0 > 0 ? detail::floor_div(2 * x0 * dy + dx, 2 * dx) : 0;
+    std::int64_t D = 2 * dy * (x0 + 1) - dx - 2 * dx * y;
+    std::int64_t off = s.i * stride + s.j + x0 * pm + y * pn;
+    for (std::int64_t x = x0; x <= x1; ++x) {
+      visit(off);
+      off += pm;
+      if (D >= 0) {
+        off += pn;
+        D -= 2 * dx;
+      }
+      D += 2 * dy;
+    }
+  };
+  const bool sensor_inside = s.i >= 0 && s.i < H && s.j >= 0 && s.j < W;
+  auto passes = [&](auto&& at) {
+    // Hits: the band of every hit ray, its endpoint included.
+    for (std::size_t k = 0; k < ends.size(); ++k) {
+      if (!hit[k]) continue;
+      const Cell e{ends[k].i - lo.i, ends[k].j - lo.j};
+      const std::int64_t dx = std::max(std::llabs(e.i - s.i), std::llabs(e.j - s.j));
+      if (buf && sensor_inside && e.i >= 0 && e.i < H && e.j >= 0 && e.j < W) {
+        double* const base = buf + (lo.i - lo_.i) * C + (lo.j - lo_.j);
+        steps_inside(e, dx - band[k], dx, C, [&](std::int64_t off) {
+          update(base + off, l_occ);
+          if (win) mark(off + mj);  // i * C + j + mj
+        });
+        continue;
+      }
+      for_each_step_clipped(s, e, H, W, dx - band[k], dx, [&](std::int64_t i, std::int64_t j, std::int64_t) {
+        update(at(i, j), l_occ);
+        if (win) mark(i * ms + j + mj);
+      });
+    }
+    // Misses: the other cells of every ray (all of a free beam's), the scan's hits skipped when
+    // they win.
+    for (std::size_t k = 0; k < ends.size(); ++k) {
+      const Cell e{ends[k].i - lo.i, ends[k].j - lo.j};
+      const std::int64_t dx = std::max(std::llabs(e.i - s.i), std::llabs(e.j - s.j));
+      const std::int64_t last = hit[k] ? dx - band[k] - 1 : dx;
+      if (last < 0) continue;
+      if (buf && sensor_inside && e.i >= 0 && e.i < H && e.j >= 0 && e.j < W && (!win || dense_marks)) {
+        // A fixed grid's ray inside the box (most of them): one offset into the buffer and the marks.
+        double* const base = buf + (lo.i - lo_.i) * C + (lo.j - lo_.j);
+        if (win) {
+          std::uint8_t* const mbase = marks + mj;
+          steps_inside(e, 0, last, C, [&](std::int64_t off) {
+            if (!mbase[off]) update(base + off, l_free);
+          });
+        } else {
+          steps_inside(e, 0, last, C, [&](std::int64_t off) { update(base + off, l_free); });
+        }
+      } else if (!win) {
+        for_each_step_clipped(s, e, H, W, 0, last,
+                              [&](std::int64_t i, std::int64_t j, std::int64_t) { update(at(i, j), l_free); });
+      } else if (dense_marks) {
+        for_each_step_clipped(s, e, H, W, 0, last, [&](std::int64_t i, std::int64_t j, std::int64_t) {
+          if (!marks[i * ms + j + mj]) update(at(i, j), l_free);
+        });
+      } else {
+        for_each_step_clipped(s, e, H, W, 0, last, [&](std::int64_t i, std::int64_t j, std::int64_t) {
+          if (!sparse_marks.count(i * ms + j + mj)) update(at(i, j), l_free);
+        });
+      }
+    }
+  };
+  if (buf) {
+    double* const base = buf + (lo.i - lo_.i) * C + (lo.j - lo_.j);  // box cell (0, 0)
+    passes([base, C](std::int64_t i, std::int64_t j) { return base + i * C + j; });
+  } else {
+    passes(tiled_at);
+  }
+  for (const std::int64_t key : marked) marks_[static_cast<std::size_t>(key)] = 0;
+}
+
 void OccupancyGrid::insert(const Pose2& pose, const PointsRef& points) {
   const Cell sensor = global_cell(pose.x, pose.y, "pose: the sensor position");
   if (!std::isfinite(pose.theta)) throw std::invalid_argument("pose: theta must be finite (rad)");
@@ -309,7 +473,14 @@ void OccupancyGrid::insert(const Pose2& pose, const PointsRef& points) {
     const double yw = xr * s + yr * c + pose.y;
     ends[static_cast<std::size_t>(k)] = global_cell(xw, yw, "points: a hit");
   }
-  cast(sensor, ends, std::vector<char>(ends.size(), 1));
+  const std::vector<char> hit(ends.size(), 1);
+  if (options_.thesis_model()) return cast(sensor, ends, hit);
+  std::vector<std::int64_t> band(ends.size());
+  for (std::size_t k = 0; k < ends.size(); ++k) {
+    const auto r = static_cast<Eigen::Index>(k);
+    band[k] = band_cells(sensor, ends[k], std::hypot(points(r, 0), points(r, 1)));
+  }
+  cast_band(sensor, ends, hit, band);
 }
 
 void OccupancyGrid::insert_ranges(const Pose2& pose, const VectorRef& ranges, const VectorRef& angles,
@@ -324,6 +495,7 @@ void OccupancyGrid::insert_ranges(const Pose2& pose, const VectorRef& ranges, co
   const double c = std::cos(pose.theta), s = std::sin(pose.theta);
   std::vector<Cell> ends(static_cast<std::size_t>(ranges.size()));
   std::vector<char> hit(ends.size());
+  std::vector<double> ranges_used(ends.size());
   for (Eigen::Index k = 0; k < ranges.size(); ++k) {
     const double a = angles[k];
     double r = ranges[k];
@@ -337,8 +509,13 @@ void OccupancyGrid::insert_ranges(const Pose2& pose, const VectorRef& ranges, co
     const double yw = xr * s + yr * c + pose.y;
     ends[static_cast<std::size_t>(k)] = global_cell(xw, yw, "ranges: a beam's end");
     hit[static_cast<std::size_t>(k)] = is_hit;
+    ranges_used[static_cast<std::size_t>(k)] = r;
   }
-  cast(sensor, ends, hit);
+  if (options_.thesis_model()) return cast(sensor, ends, hit);
+  std::vector<std::int64_t> band(ends.size(), 0);
+  for (std::size_t k = 0; k < ends.size(); ++k)
+    if (hit[k]) band[k] = band_cells(sensor, ends[k], ranges_used[k]);
+  cast_band(sensor, ends, hit, band);
 }
 
 void OccupancyGrid::decay(double amount) {

@@ -15,8 +15,12 @@ using namespace lidarmap;
 
 namespace {
 
-GridOptions make_options(double p_occ, double p_free, double clamp, bool growable, double max_size) {
+GridOptions make_options(double p_occ, double p_free, double clamp, bool growable, double max_size, double band,
+                         double band_per_m, bool hits_win) {
   GridOptions o;
+  o.band = band;
+  o.band_per_m = band_per_m;
+  o.hits_win = hits_win;
   o.p_occ = p_occ;
   o.p_free = p_free;
   o.clamp = clamp;
@@ -103,18 +107,22 @@ void define_grid(py::module_& m) {
                             "Log-odds occupancy grid (thesis Algorithm 1). Not safe for concurrent use from "
                             "several threads: the lidarmap wrapper serialises calls.")
       .def(py::init([](double size, double resolution, double p_occ, double p_free, double clamp, bool growable,
-                       double max_size) {
-             return OccupancyGrid(size, resolution, make_options(p_occ, p_free, clamp, growable, max_size));
+                       double max_size, double band, double band_per_m, bool hits_win) {
+             return OccupancyGrid(size, resolution,
+                                  make_options(p_occ, p_free, clamp, growable, max_size, band, band_per_m, hits_win));
            }),
            py::arg("size"), py::arg("resolution"), py::arg("p_occ"), py::arg("p_free"), py::arg("clamp"),
-           py::arg("growable"), py::arg("max_size"), "Square grid of side size m centred on the origin (eq. 31/32).")
+           py::arg("growable"), py::arg("max_size"), py::arg("band") = 0.0, py::arg("band_per_m") = 0.0,
+           py::arg("hits_win") = false, "Square grid of side size m centred on the origin (eq. 31/32).")
       .def(py::init([](std::int64_t rows, std::int64_t cols, double resolution, double origin_x, double origin_y,
-                       double p_occ, double p_free, double clamp, bool growable, double max_size) {
+                       double p_occ, double p_free, double clamp, bool growable, double max_size, double band,
+                       double band_per_m, bool hits_win) {
              return OccupancyGrid(GridGeometry{rows, cols, resolution, origin_x, origin_y},
-                                  make_options(p_occ, p_free, clamp, growable, max_size));
+                                  make_options(p_occ, p_free, clamp, growable, max_size, band, band_per_m, hits_win));
            }),
            py::arg("rows"), py::arg("cols"), py::arg("resolution"), py::arg("origin_x"), py::arg("origin_y"),
            py::arg("p_occ"), py::arg("p_free"), py::arg("clamp"), py::arg("growable"), py::arg("max_size"),
+           py::arg("band") = 0.0, py::arg("band_per_m") = 0.0, py::arg("hits_win") = false,
            "rows x cols grid whose cell (0, 0) has its lower-left corner at (origin_x, origin_y) m.")
       .def(
           "insert", [](OccupancyGrid& g, const Vec3& pose, PointsIn points) { g.insert(Pose2(pose), points); },
@@ -209,6 +217,9 @@ void define_grid(py::module_& m) {
       .def_property_readonly("clamp", [](const OccupancyGrid& g) { return g.options().clamp; })
       .def_property_readonly("growable", [](const OccupancyGrid& g) { return g.options().growable; })
       .def_property_readonly("max_size", [](const OccupancyGrid& g) { return g.options().max_size; })
+      .def_property_readonly("band", [](const OccupancyGrid& g) { return g.options().band; })
+      .def_property_readonly("band_per_m", [](const OccupancyGrid& g) { return g.options().band_per_m; })
+      .def_property_readonly("hits_win", [](const OccupancyGrid& g) { return g.options().hits_win; })
       .def_property_readonly("hit_log_odds", &OccupancyGrid::hit_log_odds)
       .def_property_readonly("miss_log_odds", &OccupancyGrid::miss_log_odds);
 }

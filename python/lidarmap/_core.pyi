@@ -116,8 +116,9 @@ def bresenham_line(i0: int, j0: int, i1: int, j1: int) -> npt.NDArray[np.int64]:
 
 class OccupancyGrid:
     def __init__(self, *args: object) -> None:
-        """(size, resolution, p_occ, p_free, clamp, growable, max_size) or
-        (rows, cols, resolution, origin_x, origin_y, p_occ, p_free, clamp, growable, max_size)."""
+        """(size, resolution, p_occ, p_free, clamp, growable, max_size[, band, band_per_m, hits_win]) or
+        (rows, cols, resolution, origin_x, origin_y, p_occ, p_free, clamp, growable, max_size[, band, band_per_m,
+        hits_win])."""
     def insert(self, pose: npt.ArrayLike, points: npt.NDArray[np.float64]) -> None: ...
     def insert_ranges(
         self, pose: npt.ArrayLike, ranges: npt.NDArray[np.float64], angles: npt.NDArray[np.float64], max_range: float
@@ -161,6 +162,12 @@ class OccupancyGrid:
     @property
     def max_size(self) -> float:
         """m; inf: no limit."""
+    @property
+    def band(self) -> float: ...
+    @property
+    def band_per_m(self) -> float: ...
+    @property
+    def hits_win(self) -> bool: ...
     @property
     def hit_log_odds(self) -> float: ...
     @property

@@ -177,7 +177,17 @@ class GridConfig:
     steps of +-0.41, the default preset's 0.7 / 0.45 steps of +-0.44. The default's 20 mm
     cells halve the thesis's 40 mm quantisation of obstacle distances. A growable grid is
     tiled, its memory following the area seen; ``max_size`` (m) caps its side, None (the
-    default) leaves it unlimited."""
+    default) leaves it unlimited.
+
+    The ray model: ``band`` (m) and ``band_per_m`` (m per m of range) give the obstacle
+    thickness of the inverse range sensor model, alpha(z) = band + band_per_m * z at measured
+    range z: the cells of a ray within alpha / 2 before its hit are hits too. ``hits_win``:
+    a cell hit by a ray of a scan is not cleared by the same scan's other rays. The thesis
+    preset has neither (0, 0, false: Algorithm 1). The default's 40 mm + 3.5 % of the range
+    is two cells (where a ray starts and ends is known to a cell each) plus one standard
+    deviation of the X4's range noise beyond 1 m: without it a 20 mm wall cell, hit by only
+    the rays whose noisy return lands in it and cleared by those landing beyond it, comes out
+    mostly free (docs/theory.md, the ray model)."""
 
     size: float = DEFAULT_GRID["size"]
     resolution: float = DEFAULT_GRID["resolution"]
@@ -186,6 +196,9 @@ class GridConfig:
     clamp: float = DEFAULT_GRID["clamp"]
     growable: bool = DEFAULT_GRID["growable"]
     max_size: Optional[float] = DEFAULT_GRID["max_size"]
+    band: float = DEFAULT_GRID["band"]
+    band_per_m: float = DEFAULT_GRID["band_per_m"]
+    hits_win: bool = DEFAULT_GRID["hits_win"]
 
 
 @dataclass
@@ -322,7 +335,12 @@ class MapperConfig:
                     heading_from="gyro",
                     odometry_noise=None,
                 ),
-                grid=GridConfig(**{k: THESIS_GRID[k] for k in ("size", "resolution", "p_occ", "p_free", "growable")}),
+                grid=GridConfig(
+                    **{
+                        k: THESIS_GRID[k]
+                        for k in ("size", "resolution", "p_occ", "p_free", "growable", "band", "band_per_m", "hits_win")
+                    }
+                ),
                 loop=LoopConfig(enabled=False),
             )
         raise ConfigError(f"preset must be one of {PRESETS}, got {name!r}")
@@ -452,6 +470,8 @@ class MapperConfig:
         )
         _check(0.0 < g.p_occ < 1.0 and 0.0 < g.p_free < 1.0, "grid.p_occ/p_free", "probabilities in (0, 1)")
         _check(g.clamp > 0, "grid.clamp", "> 0")
+        for name, unit in (("band", "m"), ("band_per_m", "m per m of range")):
+            _check(0.0 <= float(getattr(g, name)) < math.inf, f"grid.{name}", f">= 0 and finite ({unit})")
         _check(e.gyro_variance is None or math.isfinite(e.gyro_variance), "ekf.gyro_variance", "finite (rad^2) or null")
         lp = self.loop
         for name in (

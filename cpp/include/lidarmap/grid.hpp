@@ -55,12 +55,14 @@ inline std::int64_t floor_div(std::int64_t a, std::int64_t b) {  // b > 0
 inline std::int64_t ceil_div(std::int64_t a, std::int64_t b) { return -floor_div(-a, b); }  // b > 0
 }  // namespace detail
 
-/// Visit, in order, the cells of bresenham_line(a, b) that lie in [0, rows) x [0, cols):
-/// visit(i, j, is_last) with is_last true for b. The part of the line inside the grid is
-/// found in closed form, so the cost is the number of cells inside, however far the
-/// endpoints lie. |coordinates|, rows and cols must stay below 2^29 (no integer overflow).
+/// Visit, in order, the cells of bresenham_line(a, b) whose step x (0 at `a`, max(|di|, |dj|)
+/// at `b`) lies in [x_min, x_max] and that lie in [0, rows) x [0, cols): visit(i, j, x). The
+/// part of the line inside the grid is found in closed form, so the cost is the number of
+/// cells visited, however far the endpoints lie. |coordinates|, rows and cols must stay below
+/// 2^29 (no integer overflow).
 template <class Visit>
-void for_each_cell_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols, Visit&& visit) {
+void for_each_step_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols, std::int64_t x_min,
+                           std::int64_t x_max, Visit&& visit) {
   // The package's loop: the major axis (the larger |delta|, the second one on a tie) steps
   // every cell; the minor one steps when D >= 0, i.e. at step x it is offset by
   // y(x) = floor((2 x dy + dx) / (2 dx)) (rounding x dy / dx half up).
@@ -86,8 +88,8 @@ void for_each_cell_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols,
     x_lo = std::max(x_lo, detail::ceil_div(2 * dx * y_lo - dx, 2 * dy));
     x_hi = std::min(x_hi, detail::floor_div(2 * dx * (y_hi + 1) - dx - 1, 2 * dy));
   }
-  if (x_lo < 0) x_lo = 0;
-  if (x_hi > dx) x_hi = dx;
+  x_lo = std::max(x_lo, std::max(x_min, std::int64_t(0)));
+  x_hi = std::min(x_hi, std::min(x_max, dx));
   if (x_lo > x_hi) return;
 
   std::int64_t y = dx > 0 ? detail::floor_div(2 * x_lo * dy + dx, 2 * dx) : 0;
@@ -95,15 +97,25 @@ void for_each_cell_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols,
   for (std::int64_t x = x_lo; x <= x_hi; ++x) {
     const std::int64_t m = m0 + x * sm, n = n0 + y * sn;
     if (major_i)
-      visit(m, n, x == dx);
+      visit(m, n, x);
     else
-      visit(n, m, x == dx);
+      visit(n, m, x);
     if (D >= 0) {
       ++y;
       D -= 2 * dx;
     }
     D += 2 * dy;
   }
+}
+
+/// Visit, in order, the cells of bresenham_line(a, b) that lie in [0, rows) x [0, cols):
+/// visit(i, j, is_last) with is_last true for b (for_each_step_clipped over every step).
+template <class Visit>
+void for_each_cell_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols, Visit&& visit) {
+  const std::int64_t di = b.i - a.i, dj = b.j - a.j;
+  const std::int64_t dx = std::max(di < 0 ? -di : di, dj < 0 ? -dj : dj);
+  for_each_step_clipped(a, b, rows, cols, 0, dx,
+                        [&](std::int64_t i, std::int64_t j, std::int64_t x) { visit(i, j, x == dx); });
 }
 
 /// Where a grid lies: rows x cols cells of `resolution` m, the lower-left corner of cell
@@ -130,6 +142,19 @@ struct GridOptions {
   bool growable = false;  ///< tiled storage that extends to every cell a ray reaches
   /// m, the largest side a growable grid's view may reach; +inf (the default): no limit.
   double max_size = std::numeric_limits<double>::infinity();
+  /// The obstacle band (the inverse range sensor model's thickness alpha, Probabilistic
+  /// Robotics Table 9.2): a hit at measured range z marks as hits the cells of its ray that lie
+  /// within alpha(z) / 2 before it, alpha(z) = band + band_per_m * z. band in m (>= 0),
+  /// band_per_m in m per m of range (>= 0); both 0 (the default): the thesis's Algorithm 1,
+  /// only the hit's own cell.
+  double band = 0.0;
+  double band_per_m = 0.0;
+  /// Hits win within one scan: a cell that any ray of a scan marks as a hit (its band
+  /// included) is not also cleared by the scan's other rays passing through it. false (the
+  /// default): Algorithm 1, every ray updates every cell it crosses.
+  bool hits_win = false;
+  /// Whether these options ask for anything beyond Algorithm 1.
+  bool thesis_model() const { return band == 0.0 && band_per_m == 0.0 && !hits_win; }
 };
 
 class OccupancyGrid {
@@ -153,7 +178,8 @@ class OccupancyGrid {
   /// on a bad geometry or options. A growable grid allocates nothing until it is written.
   explicit OccupancyGrid(const GridGeometry& geometry, const GridOptions& options = {});
 
-  /// Algorithm 1 for one scan: `points` are hits in the sensor frame, one per row (m); the
+  /// Algorithm 1 for one scan (with the options' obstacle band and hits-win model when they
+  /// ask for it, see GridOptions): `points` are hits in the sensor frame, one per row (m); the
   /// sensor's pose in the map frame places them (eq. 2/3). For each hit in order, the cells of
   /// the Bresenham line from the sensor's cell to the hit's cell, the hit excluded, get
   /// log(p_free / p_occ) (eq. 35) and the hit cell log(p_occ / p_free) (eq. 33), clamped to
@@ -247,6 +273,15 @@ class OccupancyGrid {
   // Rays from the sensor's cell to each endpoint, in order; `hit[k]` says whether endpoint k
   // is a hit (eq. 33) or the end of a free beam (eq. 35 on all its cells).
   void cast(Cell sensor, const std::vector<Cell>& ends, const std::vector<char>& hit);
+  // The obstacle band and hits-win model (options band, band_per_m, hits_win): `band[k]` is
+  // the number of cells before endpoint k that are hits with it (0 for a free beam). Hits
+  // first (every band cell of every hit ray gets l_occ, once per ray), then the rays' other
+  // cells get l_free, those marked as hits of this scan skipped when hits_win.
+  void cast_band(Cell sensor, const std::vector<Cell>& ends, const std::vector<char>& hit,
+                 const std::vector<std::int64_t>& band);
+  // Cells of the band of a hit at (xr, yr) in the sensor frame (m), its ray from cell
+  // `sensor` to cell `end`.
+  std::int64_t band_cells(Cell sensor, Cell end, double range) const;
 
   double resolution_;
   GridOptions options_;
@@ -257,6 +292,7 @@ class OccupancyGrid {
   Cell lo_, hi_;
   std::shared_ptr<LogOddsMatrix> data_;  // fixed grid: the dense buffer, view = buffer
   std::unordered_map<std::uint64_t, std::unique_ptr<Tile>> tiles_;  // growable grid
+  std::vector<std::uint8_t> marks_;  // cast_band: the scan's hit cells (all 0 between scans)
 };
 
 }  // namespace lidarmap

@@ -69,6 +69,15 @@ def _max_size(value) -> float:
     return v
 
 
+def _non_negative(value, name: str, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number ({unit}), got {type(value).__name__}")
+    v = float(value)
+    if not (0.0 <= v < math.inf):
+        raise ValueError(f"{name} must be >= 0 and finite ({unit}), got {value}")
+    return v
+
+
 def _probability_in(value, name: str, lo: float, hi: float) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a number, got {type(value).__name__}")
@@ -98,6 +107,16 @@ class OccupancyGrid:
         box may reach; a scan that would need more is refused with ValueError and leaves the
         grid unchanged. Points 2^28 cells or more from the grid are refused in any case.
     center : (x, y) m the grid is centred on, rounded to whole cells (default: the origin).
+    band, band_per_m : the obstacle band of the inverse range sensor model (Probabilistic
+        Robotics, Table 9.2): a hit at measured range z m also marks as hits the cells of its
+        ray within alpha(z) / 2 before it, alpha(z) = band + band_per_m * z (band in m,
+        band_per_m in m per m of range; both >= 0). Both 0 (the default): Algorithm 1, the
+        hit's own cell only. A thin wall seen through range noise of a cell or more is hit by
+        only a fraction of the rays and crossed by those whose return lands beyond it; the
+        band keeps those from clearing it.
+    hits_win : a cell that a ray of a scan marks as a hit (its band included) is not also
+        cleared by the scan's other rays (Cartographer's insertion; hits first, then misses).
+        False (the default): Algorithm 1, each ray updates every cell it crosses in turn.
 
     Calls are serialised by a lock, and the C++ work runs without the GIL, so other Python
     threads (a socket reader, a plot) keep running during an update.
@@ -118,11 +137,14 @@ class OccupancyGrid:
         growable: bool = THESIS_GRID["growable"],
         max_size: Optional[float] = THESIS_GRID["max_size"],
         center=(0.0, 0.0),
+        band: float = THESIS_GRID["band"],
+        band_per_m: float = THESIS_GRID["band_per_m"],
+        hits_win: bool = THESIS_GRID["hits_win"],
     ) -> None:
         size = positive(size, "size", "m")
         resolution = positive(resolution, "resolution", "m")
-        args = self._check_options(p_occ, p_free, clamp, growable, max_size)
-        if growable and args[-1] < size:
+        args = self._check_options(p_occ, p_free, clamp, growable, max_size, band, band_per_m, hits_win)
+        if growable and args[4] < size:
             raise ValueError(f"max_size must be at least size ({size} m), got {max_size}")
         c = np.asarray(center, dtype=np.float64)
         if c.shape != (2,) or not np.isfinite(c).all():
@@ -141,15 +163,19 @@ class OccupancyGrid:
         self._lock = threading.Lock()
 
     @staticmethod
-    def _check_options(p_occ, p_free, clamp, growable, max_size) -> tuple:
-        if not isinstance(growable, (bool, np.bool_)):
-            raise TypeError(f"growable must be True or False, got {type(growable).__name__}")
+    def _check_options(p_occ, p_free, clamp, growable, max_size, band=0.0, band_per_m=0.0, hits_win=False) -> tuple:
+        for flag, name in ((growable, "growable"), (hits_win, "hits_win")):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise TypeError(f"{name} must be True or False, got {type(flag).__name__}")
         return (
             _probability_in(p_occ, "p_occ", 0.5, 1.0),
             _probability_in(p_free, "p_free", 0.0, 0.5),
             positive(clamp, "clamp"),
             bool(growable),
             _max_size(max_size),
+            _non_negative(band, "band", "m"),
+            _non_negative(band_per_m, "band_per_m", "m per m of range"),
+            bool(hits_win),
         )
 
     @classmethod
@@ -157,7 +183,7 @@ class OccupancyGrid:
         cls, rows: int, cols: int, resolution: float, origin: Tuple[float, float], **options
     ) -> "OccupancyGrid":
         self = cls.__new__(cls)
-        merged = dict(p_occ=0.6, p_free=0.4, clamp=10.0, growable=False, max_size=None)
+        merged = dict(p_occ=0.6, p_free=0.4, clamp=10.0, growable=False, max_size=None)  # Algorithm 1
         merged.update(options)
         args = cls._check_options(**merged)
         self._g = _core.OccupancyGrid(
@@ -357,6 +383,21 @@ class OccupancyGrid:
         """Largest side of a growable grid, m; ``math.inf`` when unlimited."""
         return self._g.max_size
 
+    @property
+    def band(self) -> float:
+        """The obstacle band's constant part, m (0: Algorithm 1)."""
+        return self._g.band
+
+    @property
+    def band_per_m(self) -> float:
+        """The obstacle band's growth with the measured range, m per m (0: Algorithm 1)."""
+        return self._g.band_per_m
+
+    @property
+    def hits_win(self) -> bool:
+        """Whether a scan's hits are kept from being cleared by the same scan's rays."""
+        return self._g.hits_win
+
     def __repr__(self) -> str:
         rows, cols = self.shape
         x0, x1, y0, y1 = self.extent
@@ -419,7 +460,7 @@ class OccupancyGrid:
         Pixels are classified as map_server does (with the YAML's negate and thresholds).
         The probabilities come back quantised to the three classes: occupied cells get
         log-odds +clamp, free cells -clamp, unknown cells 0. ``options`` are the constructor's
-        keywords (p_occ, p_free, clamp, growable, max_size); with ``growable=True`` the map
+        keywords (p_occ, p_free, clamp, growable, max_size, band, band_per_m, hits_win); with ``growable=True`` the map
         comes back tiled, holding tiles only where it has known cells, and may be larger than
         a fixed grid's 2^28 cells.
 

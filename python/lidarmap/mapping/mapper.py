@@ -182,6 +182,9 @@ class Mapper:
             growable=g.growable,
             max_size=g.max_size,
             center=self.start[:2] if g.growable else (0.0, 0.0),
+            band=g.band,
+            band_per_m=g.band_per_m,
+            hits_win=g.hits_win,
         )
 
     # ------------------------------------------------------------------ results
