@@ -15,6 +15,11 @@ board therefore grows behind its face with the number of readings (2-3 cells of 
 behind a board at 0.4 m after a few seconds), and the centroid of the band lies behind the
 face by about half its depth; its near edge does not move.
 
+A grid with an obstacle band (``OccupancyGrid(band=, band_per_m=)``, the default preset's)
+marks the cells within half the band before each hit occupied as well: its near edge lies that
+many cells in front of the face, and the distance is taken that much further (the band's
+cells at the measured distance, along the ray to the face).
+
 The true geometry only tells *which* cells belong to which board -- as a person pointing at
 a board on the screen would -- it never enters the distance itself: a map drawn in the
 wrong place gives the wrong distance.
@@ -128,5 +133,21 @@ def map_obstacle_distances(
     out: Dict[str, Optional[float]] = {}
     for name, mid in midpoints.items():
         face = face_cells(grid, _point(mid, f"midpoints[{name!r}]"), s, window, threshold)
-        out[str(name)] = None if face is None else float(np.hypot(*(face.mean(axis=0) - s)))
+        if face is None:
+            out[str(name)] = None
+            continue
+        v = face.mean(axis=0) - s
+        d = float(np.hypot(*v))
+        out[str(name)] = d + _band_depth(grid, v, d + _band_depth(grid, v, d))
     return out
+
+
+def _band_depth(grid, v: np.ndarray, z: float) -> float:
+    """How far (m) the grid's obstacle band reaches before a hit at range ``z`` m in direction
+    ``v``: its whole cells along the ray, as the grid counts them (0 without a band)."""
+    alpha = getattr(grid, "band", 0.0) + getattr(grid, "band_per_m", 0.0) * z
+    major = float(max(abs(v[0]), abs(v[1])))
+    if not (alpha > 0.0) or major == 0.0:
+        return 0.0
+    step = grid.resolution * float(np.hypot(*v)) / major  # one Bresenham step along the ray
+    return math.floor(0.5 * alpha / step + 1e-9) * step
