@@ -166,10 +166,10 @@ def walk_scans(rng: np.random.Generator, length: float = 60.0, step: float = 0.5
     return out
 
 
-def time_walk(scans, resolution: float, repeats: int) -> tuple[float, float, str]:
+def time_walk(scans, resolution: float, repeats: int, **model) -> tuple[float, float, str]:
     per_scan, totals = [], []
     for _ in range(repeats):
-        grid = lidarmap.OccupancyGrid(SIZE, resolution, growable=True)
+        grid = lidarmap.OccupancyGrid(SIZE, resolution, growable=True, **model)
         t_all = time.perf_counter()
         for pose, pts in scans:
             t0 = time.perf_counter()
@@ -289,6 +289,12 @@ def main() -> int:
     print(
         f"\nGrowable walk: {len(walk)} scans of {BEAMS} beams (<= 6.9 m) along a 60 m L-shaped path, 20 mm cells: "
         f"median {t_scan:.3f} ms per scan, {t_total:.2f} s for the walk, grid memory {mem}"
+    )
+    band = {k: DEFAULT_GRID[k] for k in ("band", "band_per_m", "hits_win")}
+    t_scan, t_total, mem = time_walk(walk, 0.02, max(1, args.repeats // 5), **band)
+    print(
+        f"  with the default preset's ray model (band, hits win): median {t_scan:.3f} ms per scan, "
+        f"{t_total:.2f} s for the walk, grid memory {mem}"
     )
     if not ok:
         print("\nThe maps differ: the benchmark is void.")
