@@ -309,7 +309,8 @@ std::int64_t OccupancyGrid::band_cells(Cell sensor, Cell end, double range) cons
   const std::int64_t dx = std::max(std::llabs(di), std::llabs(dj));
   if (dx == 0) return 0;
   // A step of the line covers hypot(di, dj) / dx cell sides along the ray.
-  const double step = resolution_ * std::hypot(static_cast<double>(di), static_cast<double>(dj)) / static_cast<double>(dx);
+  const double step =
+      resolution_ * std::hypot(static_cast<double>(di), static_cast<double>(dj)) / static_cast<double>(dx);
   const double n = std::floor(0.5 * alpha / step + 1e-9);
   return n >= static_cast<double>(dx) ? dx : static_cast<std::int64_t>(n);
 }
@@ -365,7 +366,8 @@ void OccupancyGrid::cast_band(Cell sensor, const std::vector<Cell>& ends, const 
   std::unordered_set<std::int64_t> sparse_marks;
   std::vector<std::int64_t> marked;
   if (win) marked.reserve(ends.size() * 4);
-  if (dense_marks && marks_.size() < static_cast<std::size_t>(H * ms)) marks_.resize(static_cast<std::size_t>(H * ms), 0);
+  if (dense_marks && marks_.size() < static_cast<std::size_t>(H * ms))
+    marks_.resize(static_cast<std::size_t>(H * ms), 0);
   std::uint8_t* const marks = marks_.data();
   const Cell s{sensor.i - lo.i, sensor.j - lo.j};
   auto update = [lim](double* p, double delta) { *p = std::max(-lim, std::min(lim, *p + delta)); };

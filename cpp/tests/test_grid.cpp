@@ -697,3 +697,92 @@ TEST(TiledGrid, WindowsAndSetWindowAgainstADenseGrid) {
   empty.set_window(0, 0, LogOddsMatrix::Zero(10, 10));
   EXPECT_EQ(empty.tile_count(), 0);  // zeros allocate nothing
 }
+
+namespace {
+
+// The obstacle band and hits-win model written plainly on a dense n x n grid centred on the
+// origin: every hit ray's last `band` cells before its hit and the hit get l_occ, then every
+// ray's other cells l_free, skipping the scan's hit cells when hits win; cells outside skipped.
+std::vector<double> reference_band(long n, double c, const Pose2& pose, const Points2& pts, const GridOptions& o,
+                                   std::vector<double> l) {
+  const double half = 0.5 * (n * c), l_occ = std::log(o.p_occ / o.p_free), l_free = std::log(o.p_free / o.p_occ);
+  auto index = [&](double v) { return static_cast<long>(std::floor((v + half) / c)); };
+  auto add = [&](long i, long j, double d) {
+    if (i < 0 || j < 0 || i >= n || j >= n) return;
+    double& v = l[static_cast<std::size_t>(i * n + j)];
+    v = std::max(-o.clamp, std::min(o.clamp, v + d));
+  };
+  const long si = index(pose.y), sj = index(pose.x);
+  const double cs = std::cos(pose.theta), sn = std::sin(pose.theta);
+  std::vector<std::pair<Line, long>> rays;
+  for (Eigen::Index k = 0; k < pts.rows(); ++k) {
+    const double xw = pts(k, 0) * cs - pts(k, 1) * sn + pose.x, yw = pts(k, 0) * sn + pts(k, 1) * cs + pose.y;
+    const long ei = index(yw), ej = index(xw);
+    const Line line = reference_bresenham(si, sj, ei, ej);
+    const long dx = static_cast<long>(line.size()) - 1;
+    long band = 0;
+    if (dx > 0) {
+      const double step = c * std::hypot(double(ei - si), double(ej - sj)) / double(dx);
+      const double alpha = o.band + o.band_per_m * std::hypot(pts(k, 0), pts(k, 1));
+      band = std::min(dx, static_cast<long>(std::floor(0.5 * alpha / step + 1e-9)));
+    }
+    rays.emplace_back(line, band);
+  }
+  std::set<std::pair<long, long>> hit;
+  for (const auto& [line, band] : rays)
+    for (std::size_t x = line.size() - 1 - static_cast<std::size_t>(band); x < line.size(); ++x) {
+      add(line[x].first, line[x].second, l_occ);
+      hit.insert(line[x]);
+    }
+  for (const auto& [line, band] : rays)
+    for (std::size_t x = 0; x + 1 + static_cast<std::size_t>(band) < line.size(); ++x)
+      if (!(o.hits_win && hit.count(line[x]))) add(line[x].first, line[x].second, l_free);
+  return l;
+}
+
+}  // namespace
+
+TEST(GridBand, EqualsAPlainTranscriptionOnFixedAndTiledGridsRaysLeavingIncluded) {
+  std::mt19937 rng(11);
+  for (const bool win : {false, true}) {
+    for (const auto& [band, per_m] : std::vector<std::pair<double, double>>{{0.0, 0.0}, {0.06, 0.0}, {0.04, 0.035}}) {
+      GridOptions o;
+      o.p_occ = 0.7;
+      o.p_free = 0.45;
+      o.clamp = 3.0;
+      o.band = band;
+      o.band_per_m = per_m;
+      o.hits_win = win;
+      if (o.thesis_model()) continue;
+      OccupancyGrid fixed(1.6, 0.02, o);  // 80 x 80 cells: rays of up to 1.2 m leave it
+      GridOptions og = o;
+      og.growable = true;
+      OccupancyGrid tiled(1.6, 0.02, og);
+      std::vector<double> ref(80 * 80, 0.0);
+      for (const Pose2& pose : {Pose2(0.0, 0.0, 0.0), Pose2(0.41, -0.3, 0.8), Pose2(-0.7, 0.75, -2.0)}) {
+        const Points2 pts = random_scan(rng, 60, 0.05, 1.2);
+        fixed.insert(pose, pts);
+        tiled.insert(pose, pts);
+        ref = reference_band(80, 0.02, pose, pts, o, ref);
+      }
+      const auto c = tiled.cell(-0.8 + 0.01, -0.8 + 0.01);
+      ASSERT_TRUE(c.has_value());
+      const LogOddsMatrix t = tiled.window(c->i, c->j, 80, 80);
+      for (long i = 0; i < 80; ++i)
+        for (long j = 0; j < 80; ++j) {
+          ASSERT_EQ(fixed.log_odds()(i, j), ref[static_cast<std::size_t>(i * 80 + j)])
+              << i << "," << j << " win " << win;
+          ASSERT_EQ(t(i, j), fixed.log_odds()(i, j)) << i << "," << j;
+        }
+    }
+  }
+}
+
+TEST(GridBand, RefusesNegativeOrInfiniteBands) {
+  GridOptions o;
+  o.band = -0.01;
+  EXPECT_THROW(OccupancyGrid(1.0, 0.02, o), std::invalid_argument);
+  o = {};
+  o.band_per_m = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(OccupancyGrid(1.0, 0.02, o), std::invalid_argument);
+}

@@ -61,8 +61,8 @@ inline std::int64_t ceil_div(std::int64_t a, std::int64_t b) { return -floor_div
 /// cells visited, however far the endpoints lie. |coordinates|, rows and cols must stay below
 /// 2^29 (no integer overflow).
 template <class Visit>
-void for_each_step_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols, std::int64_t x_min,
-                           std::int64_t x_max, Visit&& visit) {
+void for_each_step_clipped(Cell a, Cell b, std::int64_t rows, std::int64_t cols, std::int64_t x_min, std::int64_t x_max,
+                           Visit&& visit) {
   // The package's loop: the major axis (the larger |delta|, the second one on a tie) steps
   // every cell; the minor one steps when D >= 0, i.e. at step x it is offset by
   // y(x) = floor((2 x dy + dx) / (2 dx)) (rounding x dy / dx half up).
