@@ -140,7 +140,10 @@ def test_bad_band_options(kwargs, match):
 def test_the_presets_ray_models():
     thesis, default = MapperConfig.preset("thesis").grid, MapperConfig.preset("default").grid
     assert (thesis.band, thesis.band_per_m, thesis.hits_win) == (0.0, 0.0, False)  # Algorithm 1
-    assert default.band > 0 and default.band_per_m > 0 and default.hits_win
+    # The default keeps Algorithm 1 too: a band moves the boards' faces (README, Walls).
+    assert (default.band, default.band_per_m, default.hits_win) == (0.0, 0.0, False)
+    banded = MapperConfig.from_dict({"grid": {"band": 0.04, "band_per_m": 0.035, "hits_win": True}}).grid
+    assert banded.band == 0.04 and banded.hits_win
     with pytest.raises(ConfigError, match="grid.band"):
         MapperConfig.from_dict({"grid": {"band": -1.0}})
     with pytest.raises(ConfigError, match="grid.hits_win"):
@@ -165,9 +168,8 @@ def noisy_room_map(**model) -> tuple:
     return wall_quality(g, ROOM, poses, max_range=10.0, beam_step=0.002)
 
 
-def test_walls_come_out_solid_through_range_noise_with_the_default_ray_model():
-    grid = MapperConfig.preset("default").grid
-    q = noisy_room_map(band=grid.band, band_per_m=grid.band_per_m, hits_win=grid.hits_win)
+def test_walls_come_out_solid_through_range_noise_with_the_banded_ray_model():
+    q = noisy_room_map(band=0.04, band_per_m=0.035, hits_win=True)
     plain = noisy_room_map()
     assert plain.wall_fraction < 0.5  # Algorithm 1: walls mostly cleared by the rays landing beyond them
     assert q.wall_fraction >= 0.9 and q.free_false_positive_fraction <= 0.01

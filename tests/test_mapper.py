@@ -33,11 +33,9 @@ def test_default_preset_tracks_ground_truth_and_measures_boards(thesis_b):
 
     got = map_obstacle_distances(m.grid, sc.sensor_start, sc.world.landmark_midpoints(sc.sensor_start))
     errors = [abs(got[name] - true) for name, true in sc.obstacle_distances().items()]
-    # Measured: MAE 12.7 mm (the thesis: 16.00), the worst board 18.7 mm; the issue asks for
-    # every board within 20 mm (the X4's typical error). With Algorithm 1's ray model it was
-    # 7.0 and 12.7 mm: the obstacle band's near edge, taken back by the band's depth, moves in
-    # whole 20 mm cells.
-    assert np.mean(errors) < 0.015 and max(errors) < 0.020
+    # Measured: MAE 7.0 mm (the thesis: 16.00), the worst board 12.7 mm; the issue asks for
+    # every board within 20 mm (the X4's typical error).
+    assert np.mean(errors) < 0.010 and max(errors) < 0.020
 
 
 def test_chunked_feed_equals_whole_feed(thesis_b):

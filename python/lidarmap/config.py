@@ -138,6 +138,10 @@ class EkfConfig:
         heading variance per metre travelled (rad^2/m) and per radian turned (rad^2/rad). A
         robot standing still then gains no uncertainty. None: ``Q dt`` (the thesis). A log's
         odometry and scan-only mapping always predict with ``Q dt``.
+    calibrate_odometry : estimate the odometry's systematic error (turn scale, heading drift
+        per metre, distance scale) online from consecutive trusted alignments and correct
+        the prediction with it (:mod:`lidarmap.mapping.calibration`); the "predicted"
+        trajectory stays the raw dead reckoning.
     """
 
     P0: List[float] = field(default_factory=lambda: list(DEFAULT_EKF["P0"]))
@@ -150,6 +154,7 @@ class EkfConfig:
     heading_from: str = "icp+gyro"
     observation_bug: bool = False
     odometry_noise: Optional[List[float]] = field(default_factory=lambda: list(DEFAULT_ODOMETRY_NOISE))
+    calibrate_odometry: bool = True
 
 
 def _yaml_where(exc: BaseException) -> str:
@@ -182,8 +187,9 @@ class GridConfig:
     The ray model: ``band`` (m) and ``band_per_m`` (m per m of range) give the obstacle
     thickness of the inverse range sensor model, alpha(z) = band + band_per_m * z at measured
     range z: the cells of a ray within alpha / 2 before its hit are hits too. ``hits_win``:
-    a cell hit by a ray of a scan is not cleared by the same scan's other rays. The thesis
-    preset has neither (0, 0, false: Algorithm 1). The default's 40 mm + 3.5 % of the range
+    a cell hit by a ray of a scan is not cleared by the same scan's other rays. Both
+    presets have neither (0, 0, false: Algorithm 1): a band moves a board's face on the map
+    by its cells. A band of 40 mm + 3.5 % of the range
     is two cells (where a ray starts and ends is known to a cell each) plus one standard
     deviation of the X4's range noise beyond 1 m: without it a 20 mm wall cell, hit by only
     the rays whose noisy return lands in it and cleared by those landing beyond it, comes out
@@ -334,6 +340,7 @@ class MapperConfig:
                     gyro_variance=None,
                     heading_from="gyro",
                     odometry_noise=None,
+                    calibrate_odometry=False,
                 ),
                 grid=GridConfig(
                     **{

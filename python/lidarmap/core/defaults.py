@@ -19,8 +19,8 @@
 ``THESIS_GRID`` / ``DEFAULT_GRID``
     The occupancy grid of the thesis (a 4 m square of 40 mm cells, p_occ / p_free =
     0.6 / 0.4, fixed size, Algorithm 1's ray model) and of the default preset (20 mm cells,
-    0.7 / 0.45, growable, an obstacle band of 40 mm + 3.5 % of the range and hits winning
-    within a scan).
+    0.7 / 0.45, growable, Algorithm 1's ray model: the obstacle band and hits winning are
+    settings, off by default, see GridConfig).
 
 Each is a mapping of diagonals (tuples), so that no caller can change it in place.
 """
@@ -86,8 +86,8 @@ DEFAULT_GRID = MappingProxyType(
         # The obstacle band alpha(z) = band + band_per_m * z: two cells (the sensor's cell and
         # the hit's: where a ray starts and ends is known to a cell each) plus one standard
         # deviation of the X4's range noise beyond 1 m (3.5 % of the range).
-        "band": 0.04,
-        "band_per_m": 0.035,
-        "hits_win": True,
+        "band": 0.0,
+        "band_per_m": 0.0,
+        "hits_win": False,
     }
 )
