@@ -126,6 +126,8 @@ def _finish(run, out: Path, title: str, t0: float, args=None) -> None:
         f"wall {time.perf_counter() - t0:.2f} s"
     )
     print("health: " + m.stats.health())
+    if m.calibration is not None and m.calibration.updates:
+        print("odometry calibration: " + m.calibration.summary())
     if run.groundtruth is not None and len(m.corrected) > 1:
         trajectories = [("predicted", m.predicted), ("corrected", m.corrected)]
         if m.optimized is not None and m.loop_result is not None and m.loop_result.closures:

@@ -52,6 +52,7 @@ from ..core.icp import IcpMatcher
 from ..core.se2 import _between, _compose, _pose_of, compose, inverse, pose_to_matrix, wrap_angle
 from ..io.recording import LidarSamples, Recording
 from .assembly import RevolutionAssembler, deskew
+from .calibration import OdometryCalibration
 from ._rows import Rows
 from .keyframes import KeyframeScans
 from .matching import LOST_AFTER, LocalMap, ScanMatcher
@@ -150,6 +151,7 @@ class Mapper:
         self.local_map = LocalMap(c.icp)
         self.matcher = ScanMatcher(c.icp)
         self.policy = FilterPolicy(c, self.ekf, self._gyro_heading)
+        self.calibration = OdometryCalibration() if c.ekf.calibrate_odometry and c.robot.odometry else None
         # State.
         self._dead_reckoning = self.start.copy()  # the "predicted" pose: control input alone
         self._t: Optional[float] = None  # time the filter's state refers to, s
@@ -164,6 +166,7 @@ class Mapper:
         self._wheel_odometry = False  # predicting with odometry_noise (the robot's own wheels)
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
+        self._calibration_alignment = None  # this scan's (pose, R) for the calibration
         # Loop closure (config.loop.enabled): the keyframes' scans and merged views, to
         # search for loops and draw the map again (memory grows with the keyframes, not time).
         self.keyframes = KeyframeScans(0.5 * c.grid.resolution, 2.0 * c.grid.resolution)
@@ -272,7 +275,7 @@ class Mapper:
             odo = as_pose(odometry, "odometry")
             if self._last_log_odometry is not None and self._t is not None:
                 delta = _between(self._last_log_odometry, odo)
-                self._predict_increment(delta, t - self._t)
+                self._predict_increment(self._calibrated(delta), t - self._t)
                 self._dead_reckoning = _compose(self._dead_reckoning, delta)
             self._last_log_odometry = odo
         elif self._t is not None:
@@ -331,6 +334,10 @@ class Mapper:
         self._predicted.append((t, *self._dead_reckoning))
         self._corrected.append((t, *pose))
         self._covariances.append(self.ekf.P.ravel())
+        if self.calibration is not None:
+            z = self._calibration_alignment
+            self.calibration.end_scan(None if z is None else z[0], None if z is None else z[1], pose, self.ekf.P)
+            self._calibration_alignment = None
         return trusted
 
     def _accumulate(self, pts: np.ndarray, t: float) -> bool:
@@ -379,6 +386,8 @@ class Mapper:
                 self._refused(m.why)
             if self._trust(m.result.iterations, m.ok):
                 gate = self._wheel_odometry and self._failures < LOST_AFTER
+                if not m.recovered:
+                    self._calibration_alignment = (_pose_of(m.result.matrix), self.policy.observation_noise(m.result))
                 self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered, gate=gate)
                 self.stats.gyro_updates = self.policy.gyro_updates
                 trusted = True
@@ -418,6 +427,10 @@ class Mapper:
 
     # ------------------------------------------------------------------ prediction
     def _predict(self, v: float, w: float, dt: float) -> None:
+        raw_v, raw_w = v, w
+        if self.calibration is not None:
+            self.calibration.add_odometry(np.asarray(_core.unicycle_motion(np.zeros(3), v, w, dt)))
+            v, w = self.calibration.correct(v, w)
         rates = self.config.ekf.odometry_noise
         if rates is None:
             self.ekf.predict(v, w, dt)  # Q dt
@@ -426,8 +439,18 @@ class Mapper:
             delta = np.asarray(_core.unicycle_motion(np.zeros(3), v, w, dt))
             self._predict_increment(delta, 0.0, odometry_sigmas(delta, rates, self.config.robot.track))
             self.stats.predictions -= 1  # counted once, below
-        self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, v, w, dt))
+        self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, raw_v, raw_w, dt))
         self.stats.predictions += 1
+
+    def _calibrated(self, delta: np.ndarray) -> np.ndarray:
+        """A log's odometry increment (robot frame) with the calibration applied; the raw
+        one goes into the segment the calibration learns from."""
+        if self.calibration is None:
+            return delta
+        self.calibration.add_odometry(delta)
+        d, th = self.calibration.correct(float(delta[0]), float(delta[2]))
+        k = self.calibration.distance_scale
+        return np.array([k * delta[0], k * delta[1], th])
 
     def _predict_increment(self, delta: np.ndarray, dt: float, sigmas: Optional[np.ndarray] = None) -> None:
         """Predict with a robot-frame increment; its noise is Q dt plus, given ``sigmas`` (m,
