@@ -109,3 +109,93 @@ def test_rows_grow_and_index_like_an_array():
     np.testing.assert_array_equal(r.array()[:, 1], 2 * np.arange(200))
     with pytest.raises(IndexError):
         r[200]
+
+
+def _lap_poses(n=10, radius=3.0, reverse=False):
+    """n keyframe poses around a circle (1.9 m apart for n = 10), heading along it."""
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    th = a + (np.pi / 2 if not reverse else -np.pi / 2)
+    return np.column_stack([radius * np.cos(a), radius * np.sin(a), np.angle(np.exp(1j * th))])
+
+
+def _ahead(n=90):
+    """A scan that sees only ahead (x > 0): its heading matters."""
+    a = np.linspace(-1.2, 1.2, n)
+    return np.column_stack([2.0 * np.cos(a), 2.0 * np.sin(a)])
+
+
+def _around(n=90):
+    """A scan that sees all around: its heading does not matter."""
+    a = np.linspace(-np.pi, np.pi, n, endpoint=False)
+    return np.column_stack([2.0 * np.cos(a), 2.0 * np.sin(a)])
+
+
+@pytest.mark.parametrize("around", [False, True])
+def test_a_place_revisited_keeps_the_node_but_not_the_scan_after_keep_visits_visits(around):
+    rng = np.random.default_rng(3)
+    store = KeyframeScans(0.025, 0.1, keep_visits=2, revisit_distance=0.5, revisit_angle=0.2, separation=5)
+    laps, kept, sizes = [_lap_poses()] * 6 + [_lap_poses(reverse=True)] * 3, [], []
+    pts = _around() if around else _ahead()
+    for poses in laps:
+        for pose in poses:
+            k = len(store)
+            jitter = pose + rng.normal(0.0, [0.05, 0.05, 0.02])
+            kept.append(store.add_keyframe(10 * k, jitter, pts + rng.normal(0.0, 0.01, pts.shape)))
+            store.add_revolution(10 * k, jitter, pts + rng.normal(0.0, 0.01, pts.shape))
+        store.compact()
+        sizes.append(store.nbytes)
+    kept = np.array(kept).reshape(len(laps), 10)
+    # Brute force: each place holds one keyframe a lap, so laps 0 and 1 are kept and 2-5
+    # revisit; driven the other way round (headings pi apart) the places are new again for
+    # a scan that sees only ahead, and revisits still for one that sees all around.
+    assert kept[:2].all() and not kept[2:6].any() and not kept[8].any()
+    assert kept[6:8].all() if not around else not kept[6:8].any()
+    assert len(store) == 90 and store.revolutions == [10 * k for k in range(90)]
+    lost = np.flatnonzero(~kept.ravel())
+    assert store.revisits == len(lost) == (50 if not around else 70)
+    assert all(len(store.scans[k]) == 0 for k in lost) and all(len(store.scans[k]) == 90 for k in np.flatnonzero(kept))
+    # a revisit adds its pose (3 floats), nothing else
+    assert sizes[5] - sizes[1] == 40 * 24 and sizes[8] - sizes[7] == 10 * 24
+    assert sum(1 for _ in store.views(np.zeros((90, 3)))) == store.view_count == 90 - len(lost)
+    # keep=True / False overrides the check (a session's keyframes come back as they were)
+    assert store.add_keyframe(900, laps[0][0], np.zeros((3, 2)), keep=True) and store.scans[-1].shape == (3, 2)
+    assert not KeyframeScans(0.025, 0.1).covered(laps[0][0])  # keep_visits 0: keep everything
+
+
+def test_a_robot_turning_on_the_spot_keeps_at_most_twice_keep_visits_keyframes_there():
+    store = KeyframeScans(0.025, 0.1, keep_visits=2, revisit_distance=0.5, revisit_angle=0.2, separation=5)
+    kept = [store.add_keyframe(k, (1.0, 2.0, 0.25 * k), _around()) for k in range(20)]
+    # Brute force: keyframe k sees the kept ones up to k - 5, all one visit; from 2 * 2 of
+    # them on (k = 8) the place is covered.
+    assert kept == [True] * 8 + [False] * 12
+
+
+def test_a_robot_driving_laps_adds_memory_for_its_first_laps_only(tmp_path):
+    """A circle of 1 m radius in a 6 m room, eight times: from the fourth lap on, the
+    keyframes keep their nodes and not their scans, the store stops growing, loop
+    closure keeps the trajectory whole, and a saved session comes back the same."""
+    from lidarmap.mapping.session import load_session, save_session
+
+    rng = np.random.default_rng(4)
+    segs = room_segments(3.0)
+    m = Mapper(MapperConfig.preset("default"))
+    steps = 126  # 0.05 rad (5 cm) a scan
+    sizes = []
+    for i in range(8 * steps):
+        a = 0.05 * i
+        pose = np.array([np.cos(a) - 1.0, np.sin(a), a + np.pi / 2])
+        pts = scan(pose, n=360, noise=0.005, segments=segs, rng=rng)
+        m.add_scan(0.1 * i, np.hypot(pts[:, 0], pts[:, 1]), np.arctan2(pts[:, 1], pts[:, 0]), odometry=pose)
+        if (i + 1) % steps == 0:
+            m.keyframes.compact()
+            sizes.append(m.keyframes.nbytes)
+    kf = m.keyframes
+    assert len(kf) == m.stats.keyframes and kf.revisits >= 4 * len(kf) // 8
+    assert sizes[-1] <= 1.02 * sizes[3], sizes  # laps 5-8 add (nearly) nothing
+    res = m.close_loops()
+    assert res is not None and len(res.poses) == len(kf)
+    assert m.optimized.shape == m.corrected.shape
+    path = save_session(m, tmp_path)
+    back = load_session(path)
+    assert back.keyframes.revisits == kf.revisits and back.keyframes.view_count == kf.view_count
+    assert [len(s) for s in back.keyframes.scans] == [len(s) for s in kf.scans]

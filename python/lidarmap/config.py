@@ -243,6 +243,12 @@ class LoopConfig:
         the scan's returns within global_range m;
         global_resolution (m) is the likelihood field's cell, global_min_score (in [0, 1])
         the least mean field value a candidate needs before ICP verifies it.
+    keep_visits : a keyframe within 2 icp.keyframe_distance m and icp.keyframe_angle rad
+        (any heading for a sensor that sees all around) of kept keyframes of this many
+        earlier visits, or of twice as many kept keyframes, keeps its node in the graph but
+        not its scan or its views (:class:`lidarmap.mapping.keyframes.KeyframeScans`): a
+        robot that comes back again and again adds memory with the area it sees, not with
+        time (0: keep every keyframe's).
     """
 
     enabled: bool = True
@@ -276,6 +282,7 @@ class LoopConfig:
     global_range: float = 15.0
     global_resolution: float = 0.05
     global_min_score: float = 0.6
+    keep_visits: int = 3
 
 
 @dataclass
@@ -493,6 +500,7 @@ class MapperConfig:
         )
         _check(lp.kernel in _GRAPH_KERNELS, "loop.kernel", f"one of {_GRAPH_KERNELS}")
         _check(int(lp.max_iterations) >= 1 and int(lp.rounds) >= 1, "loop.max_iterations/rounds", ">= 1")
+        _check(int(lp.keep_visits) >= 0, "loop.keep_visits", ">= 0 (0: keep every keyframe's scan)")
         r = self.robot
         _check(
             r.wheel_radius > 0 and r.track > 0 and r.encoder_slots >= 1,

@@ -12,7 +12,21 @@ second). :class:`KeyframeScans` keeps instead, per keyframe,
   When the robot moves on, a new view starts.
 
 So the memory grows with the keyframes -- with the distance driven and the area seen --
-and not with time: a robot standing still adds nothing once its cells are known. The map
+and not with time: a robot standing still adds nothing once its cells are known. A robot
+that comes back again and again adds keyframes on every visit, though; with ``keep_visits``
+the store keeps the scans and views of a place's first visits only (the localisation on
+revisit of lifelong mapping). A keyframe is a revisit when the kept keyframes within
+``revisit_distance`` m and ``revisit_angle`` rad of it, the last ``separation`` keyframes
+not counted (the current visit), are of ``keep_visits`` earlier visits -- a visit: kept
+keyframes there whose indices follow each other, at most ``VISIT_GAP`` apart -- or are
+``PLACE_KEYFRAMES`` times ``keep_visits`` in number (a robot that turns on the spot makes
+a keyframe every ``keyframe_angle``). The heading does not count for a sensor that sees
+all around: when most kept scans have returns in ``WIDE_SECTORS`` of 12 sectors of 30
+degrees (an X4 does), keyframes see the same place whichever way they face.
+A revisit keeps its node (its revolution and pose: the trajectory and the pose graph stay
+whole) with an empty scan, and its revolutions add no views: the map of the place is drawn
+from the earlier visits' views, and its loop edges come from the keyframes kept.
+The map
 rebuilt from the views casts each cell's rays -- as many as revolutions hit it, so walls
 keep their weight in the log-odds sum -- from the view's origin, which lies within
 ``view_distance`` of where each of its revolutions really was.
@@ -21,14 +35,26 @@ keep their weight in the log-odds sum -- from the view's origin, which lies with
 from __future__ import annotations
 
 import math
-from typing import Iterator, List, Tuple
+from typing import Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
 
 from .. import _core
 from ..core.se2 import _between, _compose, pose_to_matrix
 
-__all__ = ["KeyframeScans"]
+__all__ = ["KeyframeScans", "PLACE_KEYFRAMES", "VISIT_GAP", "WIDE_SECTORS", "sees_all_around"]
+
+VISIT_GAP = 3  # keyframes near a place at most this many indices apart are one visit
+WIDE_SECTORS = 11  # a scan with returns in this many of 12 sectors of 30 degrees sees all around
+PLACE_KEYFRAMES = 2  # a place holds at most this many times keep_visits kept keyframes
+
+
+def sees_all_around(pts: np.ndarray) -> bool:
+    """Whether a scan (N, 2; sensor frame) has returns in ``WIDE_SECTORS`` of 12 sectors."""
+    if len(pts) < WIDE_SECTORS:
+        return False
+    sector = np.floor((np.arctan2(pts[:, 1], pts[:, 0]) + math.pi) / (math.pi / 6.0)).astype(np.int64)
+    return int(np.unique(np.clip(sector, 0, 11)).size) >= WIDE_SECTORS
 
 
 class _View:
@@ -82,26 +108,92 @@ class KeyframeScans:
     view_distance : m, a revolution farther than this from its view's origin starts a new view.
     """
 
-    def __init__(self, resolution: float, view_distance: float):
+    def __init__(
+        self,
+        resolution: float,
+        view_distance: float,
+        *,
+        keep_visits: int = 0,
+        revisit_distance: float = 0.5,
+        revisit_angle: float = 0.2,
+        separation: int = 30,
+    ):
         if not (resolution > 0 and view_distance > 0):
             raise ValueError(f"resolution and view_distance must be > 0 (m), got {resolution}, {view_distance}")
+        if not (revisit_distance > 0 and revisit_angle > 0 and int(keep_visits) >= 0 and int(separation) >= 1):
+            raise ValueError(
+                "revisit_distance and revisit_angle must be > 0, keep_visits >= 0 and separation >= 1, got "
+                f"{revisit_distance}, {revisit_angle}, {keep_visits}, {separation}"
+            )
         self.resolution = float(resolution)
         self.view_distance = float(view_distance)
+        self.keep_visits = int(keep_visits)
+        self.revisit_distance = float(revisit_distance)
+        self.revisit_angle = float(revisit_angle)
+        self.separation = int(separation)
         self.revolutions: List[int] = []  # keyframe -> index of its revolution in the trajectory
-        self.scans: List[np.ndarray] = []  # keyframe -> its own points, sensor frame
+        self.scans: List[np.ndarray] = []  # keyframe -> its own points, sensor frame (empty: a revisit)
         self._poses: List[np.ndarray] = []  # keyframe -> pose (map frame) when it was made
-        self._views: List[List[_View]] = []  # keyframe -> its views
+        self._views: List[Optional[List[_View]]] = []  # keyframe -> its views (None: a revisit's, not kept)
         self._before: List[Tuple[int, np.ndarray]] = []  # (revolution, points) before the first keyframe
+        self._cells: Dict[Tuple[int, int], List[int]] = {}  # kept keyframes by revisit_distance cell
+        self._wide = 0  # kept keyframes whose scans see all around
+        self.revisits = 0  # keyframes whose scan and views were not kept
 
     def __len__(self) -> int:
         return len(self.revolutions)
 
-    def add_keyframe(self, revolution: int, pose: np.ndarray, pts: np.ndarray) -> None:
-        """Revolution ``revolution`` at ``pose`` (map frame) became a keyframe with scan ``pts``."""
+    def add_keyframe(self, revolution: int, pose: np.ndarray, pts: np.ndarray, keep: Optional[bool] = None) -> bool:
+        """Revolution ``revolution`` at ``pose`` (map frame) became a keyframe with scan ``pts``.
+
+        ``keep``: keep its scan and views; None: unless it revisits a place that holds
+        ``keep_visits`` earlier visits (:meth:`covered`). Returns whether they are kept."""
+        pose = np.asarray(pose, dtype=np.float64).copy()
+        if keep is None:
+            keep = not self.covered(pose)
+        k = len(self.revolutions)
         self.revolutions.append(int(revolution))
-        self.scans.append(np.ascontiguousarray(pts, dtype=np.float64))
-        self._poses.append(np.asarray(pose, dtype=np.float64).copy())
-        self._views.append([])
+        self._poses.append(pose)
+        if keep:
+            if self.keep_visits > 0:
+                self._wide += int(sees_all_around(pts))
+            self.scans.append(np.ascontiguousarray(pts, dtype=np.float64))
+            self._views.append([])
+            self._cells.setdefault(self._cell(pose), []).append(k)
+        else:
+            self.scans.append(np.empty((0, 2)))
+            self._views.append(None)
+            self.revisits += 1
+        return bool(keep)
+
+    def _cell(self, pose: np.ndarray) -> Tuple[int, int]:
+        return (int(math.floor(pose[0] / self.revisit_distance)), int(math.floor(pose[1] / self.revisit_distance)))
+
+    def covered(self, pose: np.ndarray) -> bool:
+        """Whether the place of ``pose`` holds the kept keyframes of ``keep_visits`` earlier
+        visits, or ``PLACE_KEYFRAMES * keep_visits`` of them (the module's text; False when
+        ``keep_visits`` is 0)."""
+        if self.keep_visits <= 0:
+            return False
+        newest = len(self.revolutions) - self.separation  # the current visit's keyframes do not count
+        around = 2 * self._wide > len(self.revolutions) - self.revisits  # most kept scans see all around
+        ci, cj = self._cell(pose)
+        near = []
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                for j in self._cells.get((ci + di, cj + dj), ()):
+                    if j > newest:
+                        continue
+                    q = self._poses[j]
+                    if math.hypot(q[0] - pose[0], q[1] - pose[1]) <= self.revisit_distance and (
+                        around or abs(math.remainder(q[2] - pose[2], 2.0 * math.pi)) <= self.revisit_angle
+                    ):
+                        near.append(j)
+        if len(near) < self.keep_visits:
+            return False
+        near.sort()
+        visits = 1 + sum(1 for a, b in zip(near, near[1:]) if b - a > VISIT_GAP)
+        return visits >= self.keep_visits or len(near) >= PLACE_KEYFRAMES * self.keep_visits
 
     def add_revolution(self, revolution: int, pose: np.ndarray, pts: np.ndarray) -> None:
         """A revolution's points ``pts`` (sensor frame) seen from ``pose`` (map frame), into the
@@ -112,8 +204,10 @@ class KeyframeScans:
         if not self._poses:
             self._before.append((int(revolution), pts.astype(np.float32)))
             return
-        rel = _between(self._poses[-1], pose)
         views = self._views[-1]
+        if views is None:
+            return  # a revisit: its place is drawn from the earlier visits' views
+        rel = _between(self._poses[-1], pose)
         if views:
             d = _between(views[-1].origin, rel)
             if math.hypot(d[0], d[1]) <= self.view_distance:
@@ -127,7 +221,7 @@ class KeyframeScans:
         """(sensor pose in the map frame, points (M, 2) in the sensor frame) of every view, the
         keyframes placed at ``keyframe_poses`` (K, 3)."""
         for k, views in enumerate(self._views):
-            for view in views:
+            for view in views or ():
                 yield _compose(keyframe_poses[k], view.origin), view.rays(self.resolution)
 
     def before_first(self) -> Iterator[Tuple[int, np.ndarray]]:
@@ -138,17 +232,21 @@ class KeyframeScans:
     def compact(self) -> None:
         """Merge every view's pending points now (they are merged in batches as they come)."""
         for views in self._views:
-            for view in views:
+            for view in views or ():
                 view.compact(self.resolution)
 
     @property
     def nbytes(self) -> int:
         """Bytes held (points and poses)."""
         n = sum(s.nbytes for s in self.scans) + sum(p.nbytes for p in self._poses)
-        n += sum(v.nbytes for views in self._views for v in views)
+        n += sum(v.nbytes for views in self._views for v in views or ())
         return n + sum(p.nbytes for _, p in self._before)
 
     @property
     def view_count(self) -> int:
         """Views held, over all keyframes."""
-        return sum(len(v) for v in self._views)
+        return sum(len(v) for v in self._views if v)
+
+    def view_counts(self) -> List[int]:
+        """Views held by each keyframe, in the order :meth:`views` yields them."""
+        return [len(v) if v else 0 for v in self._views]

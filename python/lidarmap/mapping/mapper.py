@@ -165,8 +165,16 @@ class Mapper:
         self._revolution_start_pose = self.start.copy()
         self._revolution_start_t: Optional[float] = None
         # Loop closure (config.loop.enabled): the keyframes' scans and merged views, to
-        # search for loops and draw the map again (memory grows with the keyframes, not time).
-        self.keyframes = KeyframeScans(0.5 * c.grid.resolution, 2.0 * c.grid.resolution)
+        # search for loops and draw the map again (memory grows with the keyframes, not time;
+        # a place's revisits beyond loop.keep_visits keep their node, not their scan or views).
+        self.keyframes = KeyframeScans(
+            0.5 * c.grid.resolution,
+            2.0 * c.grid.resolution,
+            keep_visits=c.loop.keep_visits,
+            revisit_distance=2.0 * c.icp.keyframe_distance,
+            revisit_angle=c.icp.keyframe_angle,
+            separation=c.loop.min_separation,
+        )
         self._new_keyframe = False
         self._optimized: Optional[np.ndarray] = None
         self.loop_result = None

@@ -64,7 +64,7 @@ def save_session(mapper: Mapper, out: Union[str, Path]) -> Path:
     poses = _keyframe_poses(mapper)
     scans = [np.asarray(s, dtype=np.float64).reshape(-1, 2) for s in kfs.scans]
     view_poses, view_points, view_keyframe = [], [], []
-    counts = [len(v) for v in kfs._views]  # views per keyframe, in the order views() yields them
+    counts = kfs.view_counts()  # views per keyframe, in the order views() yields them
     owners = np.repeat(np.arange(len(counts)), counts)
     for k, (pose, pts) in zip(owners, kfs.views(poses)):
         view_poses.append(pose)
@@ -186,10 +186,13 @@ def _restore_keyframes(m: Mapper, d) -> None:
         m.grid.insert(m.corrected[int(r), 1:], pts)
     view_kf = d["view_keyframe"]
     for k in range(len(revs)):
-        m.keyframes.add_keyframe(int(revs[k]), poses[k], scans[k])
-        for v in np.flatnonzero(view_kf == k):
+        own = np.flatnonzero(view_kf == k)
+        # A revisit's keyframe (an empty scan and no views) stays one: its node, no scan.
+        m.keyframes.add_keyframe(int(revs[k]), poses[k], scans[k], keep=bool(len(scans[k]) or len(own)))
+        for v in own:
             m.keyframes.add_revolution(int(revs[k]), d["view_poses"][v], views[v])
             m.grid.insert(d["view_poses"][v], views[v])
-    for k in range(max(0, len(revs) - m.config.icp.local_map_keyframes), len(revs)):
+    kept = [k for k in range(len(revs)) if len(scans[k])]  # revisits' keyframes hold no scan
+    for k in kept[-m.config.icp.local_map_keyframes :]:
         m.local_map.add(poses[k], scans[k])
     m.stats.keyframes = len(revs)
