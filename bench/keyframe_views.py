@@ -44,7 +44,8 @@ def main() -> int:
     m = replay(log, config=MapperConfig.preset("default")).mapper
     every = sum(p.nbytes for p in revolutions)
     print(
-        f"{log.name}: {len(revolutions)} revolutions, {len(m.keyframes)} keyframes, {m.keyframes.view_count} views; "
+        f"{log.name}: {len(revolutions)} revolutions, {len(m.keyframes)} keyframes ({m.keyframes.revisits} revisits "
+        f"without a scan), {m.keyframes.view_count} views; "
         f"store {m.keyframes.nbytes / 1e6:.2f} MB, every revolution {every / 1e6:.2f} MB"
     )
     if m.loop_result is None or not m.loop_result.closures:

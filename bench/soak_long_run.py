@@ -6,7 +6,8 @@ The virtual robot (this process, :class:`lidarmap.link.SimRobotServer` in the of
 :class:`lidarmap.Mapper` fed live, which drives the robot up and down the corridor (3.6 m
 out, half a turn, back) for ``--sim-seconds`` of robot time. Every ``--every`` seconds the
 table gets a row: wall and robot time, both processes' resident memory (MB), the mapper's
-revolutions and keyframes and the bytes its keyframe store holds. At the end: LiDAR
+revolutions, keyframes, revisits (keyframes whose place the store held already: their
+nodes kept, not their scans) and the bytes its keyframe store holds. At the end: LiDAR
 samples the robot's X4 produced, the client received, the recording holds and the mapper
 consumed, and the client's memory growth after the first ``--settle`` s of robot time.
 
@@ -83,6 +84,7 @@ def _report(wall, t, mapper, fed, link, final=None) -> None:
         "client_mb": rss_mb(),
         "revolutions": mapper.stats.revolutions,
         "keyframes": mapper.stats.keyframes,
+        "revisits": mapper.keyframes.revisits,
         "store_mb": mapper.keyframes.nbytes / 1e6,
         "mapped": fed,
     }
@@ -133,14 +135,14 @@ def main() -> int:
                 str(args.every),
             ]
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
-            print("   wall s  robot s  server MB  client MB  revolutions  keyframes  store MB", flush=True)
+            print("   wall s  robot s  server MB  client MB  revolutions  keyframes  revisits  store MB", flush=True)
             for line in proc.stdout:
                 row = json.loads(line)
                 row["server_mb"] = rss_mb()
                 rows.append(row)
                 print(
                     f"{row['wall']:9.0f} {row['robot_t']:8.0f} {row['server_mb']:10.1f} {row['client_mb']:10.1f} "
-                    f"{row['revolutions']:12d} {row['keyframes']:10d} {row['store_mb']:9.2f}",
+                    f"{row['revolutions']:12d} {row['keyframes']:10d} {row['revisits']:9d} {row['store_mb']:9.2f}",
                     flush=True,
                 )
             rc = proc.wait()
