@@ -47,6 +47,8 @@ __all__ = ["KeyframeScans", "PLACE_KEYFRAMES", "VISIT_GAP", "WIDE_SECTORS", "see
 VISIT_GAP = 3  # keyframes near a place at most this many indices apart are one visit
 WIDE_SECTORS = 11  # a scan with returns in this many of 12 sectors of 30 degrees sees all around
 PLACE_KEYFRAMES = 2  # a place holds at most this many times keep_visits kept keyframes
+_NO_SCAN = np.empty((0, 2))  # every revisit's scan: one shared, read-only empty array
+_NO_SCAN.flags.writeable = False
 
 
 def sees_all_around(pts: np.ndarray) -> bool:
@@ -161,7 +163,7 @@ class KeyframeScans:
             self._views.append([])
             self._cells.setdefault(self._cell(pose), []).append(k)
         else:
-            self.scans.append(np.empty((0, 2)))
+            self.scans.append(_NO_SCAN)
             self._views.append(None)
             self.revisits += 1
         return bool(keep)
