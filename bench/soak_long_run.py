@@ -7,7 +7,8 @@ The virtual robot (this process, :class:`lidarmap.link.SimRobotServer` in the of
 out, half a turn, back) for ``--sim-seconds`` of robot time. Every ``--every`` seconds the
 table gets a row: wall and robot time, both processes' resident memory (MB), the mapper's
 revolutions, keyframes, revisits (keyframes whose place the store held already: their
-nodes kept, not their scans) and the bytes its keyframe store holds. At the end: LiDAR
+nodes kept, not their scans), the bytes its keyframe store holds and the map's observed
+area (m^2 of cells with evidence). At the end: LiDAR
 samples the robot's X4 produced, the client received, the recording holds and the mapper
 consumed, and the client's memory growth after the first ``--settle`` s of robot time.
 
@@ -24,6 +25,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def rss_mb(pid: str = "self") -> float:
@@ -86,6 +89,7 @@ def _report(wall, t, mapper, fed, link, final=None) -> None:
         "keyframes": mapper.stats.keyframes,
         "revisits": mapper.keyframes.revisits,
         "store_mb": mapper.keyframes.nbytes / 1e6,
+        "map_m2": int(np.count_nonzero(mapper.grid.log_odds)) * mapper.grid.resolution**2,
         "mapped": fed,
     }
     if final:
@@ -135,14 +139,18 @@ def main() -> int:
                 str(args.every),
             ]
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
-            print("   wall s  robot s  server MB  client MB  revolutions  keyframes  revisits  store MB", flush=True)
+            print(
+                "   wall s  robot s  server MB  client MB  revolutions  keyframes  revisits  store MB  map m2",
+                flush=True,
+            )
             for line in proc.stdout:
                 row = json.loads(line)
                 row["server_mb"] = rss_mb()
                 rows.append(row)
                 print(
                     f"{row['wall']:9.0f} {row['robot_t']:8.0f} {row['server_mb']:10.1f} {row['client_mb']:10.1f} "
-                    f"{row['revolutions']:12d} {row['keyframes']:10d} {row['revisits']:9d} {row['store_mb']:9.2f}",
+                    f"{row['revolutions']:12d} {row['keyframes']:10d} {row['revisits']:9d} {row['store_mb']:9.2f} "
+                    f"{row['map_m2']:7.1f}",
                     flush=True,
                 )
             rc = proc.wait()
