@@ -193,12 +193,16 @@ class OdometryCalibration:
         return True
 
     def summary(self) -> str:
-        """One line: the estimate, its standard deviations and how many segments taught it."""
+        """One line: the estimated parameters, their standard deviations and how many
+        segments taught them."""
         sd = np.sqrt(np.diag(self.P))
-        return (
-            f"turns x{self.rotation_scale:.3f} (+-{sd[0]:.3f}), drift {self.drift:+.4f} rad/m (+-{sd[1]:.4f}), "
-            f"distances x{self.distance_scale:.3f} (+-{sd[2]:.3f}); {self.updates} segments, {self.gated} left out"
-        )
+        parts = {
+            "turn_scale": f"turns x{self.rotation_scale:.3f} (+-{sd[0]:.3f})",
+            "drift": f"drift {self.drift:+.4f} rad/m (+-{sd[1]:.4f})",
+            "distance_scale": f"distances x{self.distance_scale:.3f} (+-{sd[2]:.3f})",
+        }
+        told = ", ".join(parts[name] for name in PARAMETERS if name in self.estimate)
+        return f"{told}; {self.updates} segments, {self.gated} left out"
 
     def __repr__(self) -> str:
         return (
