@@ -135,3 +135,15 @@ def test_the_mappers_calibration_estimates_the_drift_alone():
     assert m.calibration.drift == pytest.approx(TRUTH["b"] + TRUTH["c"] * 2 * math.pi / lap, abs=0.015), m.calibration
     with pytest.raises(ValueError, match="estimate"):
         OdometryCalibration(("wheel_radius",))
+
+
+def test_a_saved_session_keeps_the_calibration(tmp_path):
+    from lidarmap.mapping.session import load_session, save_session
+
+    m, _ = _run(True)
+    save_session(m, tmp_path)
+    again = load_session(tmp_path)
+    assert again.calibration.drift == m.calibration.drift and again.calibration.updates == m.calibration.updates
+    assert np.array_equal(again.calibration.P, m.calibration.P)
+    with pytest.raises(ValueError, match="calibration state"):
+        again.calibration.restore({"p": [0.0, float("nan"), 0.0], "P": np.eye(3).tolist(), "noise": [1e-4, 1e-4]})

@@ -192,6 +192,30 @@ class OdometryCalibration:
         self.updates += 1
         return True
 
+    def state(self) -> dict:
+        """The estimate as plain numbers (for a saved session); :meth:`restore` takes it back."""
+        return {
+            "estimate": list(self.estimate),
+            "p": self.p.tolist(),
+            "P": self.P.tolist(),
+            "noise": self.noise.tolist(),
+            "updates": self.updates,
+            "gated": self.gated,
+        }
+
+    def restore(self, state: dict) -> None:
+        """Continue from :meth:`state`'s numbers (the segment in progress starts anew)."""
+        p, P, noise = (np.asarray(state[k], dtype=np.float64) for k in ("p", "P", "noise"))
+        if (
+            p.shape != (3,)
+            or P.shape != (3, 3)
+            or noise.shape != (2,)
+            or not (np.isfinite(p).all() and np.isfinite(P).all() and np.isfinite(noise).all())
+        ):
+            raise ValueError("calibration state must hold p (3,), P (3, 3) and noise (2,), all finite")
+        self.p, self.P, self.noise = p, P, noise
+        self.updates, self.gated = int(state.get("updates", 0)), int(state.get("gated", 0))
+
     def summary(self) -> str:
         """One line: the estimated parameters, their standard deviations and how many
         segments taught them."""

@@ -86,6 +86,8 @@ def save_session(mapper: Mapper, out: Union[str, Path]) -> Path:
         **_ragged("before_points", [pts for _, pts in before]),
     }
     head = {"format": _FORMAT, "version": _VERSION, "config": mapper.config.to_yaml(), "ekf_P": mapper.ekf.P.tolist()}
+    if mapper.calibration is not None:
+        head["calibration"] = mapper.calibration.state()  # sessions without it load as before
     arrays["head"] = np.frombuffer(json.dumps(head).encode("utf-8"), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
@@ -167,6 +169,11 @@ def load_session(path: Union[str, Path], config: Optional[MapperConfig] = None) 
     start = last[-1, 1:] if len(last) else np.zeros(3)
     m = ContinuedMapper(config, start=start)
     m.ekf.reset(start, np.asarray(head["ekf_P"], dtype=np.float64))
+    if m.calibration is not None and isinstance(head.get("calibration"), dict):
+        try:
+            m.calibration.restore(head["calibration"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise LogFormatError(path, None, f"session's odometry calibration: {exc}") from None
     for row in d["predicted"]:
         m._predicted.append(row)
     for row in optimized if len(optimized) else corrected:
