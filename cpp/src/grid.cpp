@@ -47,6 +47,53 @@ void check_resolution(double resolution) {
 // Eq. 16.
 inline double probability_of(double l) { return 1.0 - 1.0 / (1.0 + std::exp(l)); }
 
+// The tiles under a scan's box [lo, hi] (global cells) of a growable grid, found through a
+// directory of those under the box (one pointer a tile, filled from the grid's index on
+// first use), or -- when `use` is false, or the box spans more than kDirectory tiles (a stray
+// far hit) -- through the index itself. `tile_of(key)` is the grid's tile lookup.
+// Coordinates: global cell + kMaxIndex, in [0, 2^29).
+template <class TileOf>
+class TileDirectory {
+ public:
+  static constexpr std::int64_t kDirectory = std::int64_t(1) << 16;
+
+  TileDirectory(Cell lo, Cell hi, bool use, TileOf tile_of)
+      : t_i0_((lo.i + G::kMaxIndex) >> G::kTileShift),
+        t_j0_((lo.j + G::kMaxIndex) >> G::kTileShift),
+        n_tj_(((hi.j + G::kMaxIndex) >> G::kTileShift) - t_j0_ + 1),
+        tile_of_(tile_of) {
+    const std::int64_t n_ti = ((hi.i + G::kMaxIndex) >> G::kTileShift) - t_i0_ + 1;
+    if (use && n_ti <= kDirectory / n_tj_) directory_.assign(static_cast<std::size_t>(n_ti * n_tj_), nullptr);
+  }
+
+  // The address of the cell (ui, uj).
+  double* cell(std::int64_t ui, std::int64_t uj) {
+    const std::int64_t ti = ui >> G::kTileShift, tj = uj >> G::kTileShift;
+    const std::uint64_t key = static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj);
+    double* t;
+    if (!directory_.empty()) {
+      double*& d = directory_[static_cast<std::size_t>((ti - t_i0_) * n_tj_ + (tj - t_j0_))];
+      if (!d) d = tile_of_(key);
+      t = d;
+    } else {
+      t = tile_of_(key);
+    }
+    return t + (ui & kMask) * G::kTileStride + (uj & kMask);
+  }
+
+ private:
+  using G = OccupancyGrid;
+  static constexpr std::int64_t kMask = G::kTileSide - 1;
+  std::int64_t t_i0_, t_j0_, n_tj_;
+  TileOf tile_of_;
+  std::vector<double*> directory_;
+};
+
+template <class TileOf>
+TileDirectory<TileOf> tile_directory(Cell lo, Cell hi, bool use, TileOf tile_of) {
+  return TileDirectory<TileOf>(lo, hi, use, tile_of);
+}
+
 }  // namespace
 
 std::vector<Cell> bresenham_line(Cell a, Cell b) {
@@ -232,29 +279,9 @@ void OccupancyGrid::cast(Cell sensor, const std::vector<Cell>& ends, const std::
   // Tiled. The scan's box holds every ray whole, so no clipping: each ray is walked with the
   // package's loop from its first cell (for_each_cell_clipped's with x_lo = 0, no division),
   // a pointer stepping through the current tile; only when a step leaves the tile is the
-  // next one looked up. Tiles are found through a directory of those under the scan's box
-  // (one pointer a tile, filled from the index on first use), or, for a scan whose box spans
-  // more than kDirectory tiles (a stray far hit), through the index itself. Coordinates:
-  // global cell + kMaxIndex, in [0, 2^29).
-  constexpr std::int64_t kDirectory = std::int64_t(1) << 16;
-  const std::int64_t t_i0 = (lo.i + kMaxIndex) >> kTileShift, t_j0 = (lo.j + kMaxIndex) >> kTileShift;
-  const std::int64_t n_ti = ((hi.i + kMaxIndex) >> kTileShift) - t_i0 + 1;
-  const std::int64_t n_tj = ((hi.j + kMaxIndex) >> kTileShift) - t_j0 + 1;
-  const bool direct = n_ti <= kDirectory / n_tj;
-  std::vector<double*> directory(direct ? static_cast<std::size_t>(n_ti * n_tj) : 0, nullptr);
-  // The tile holding (ui, uj), and the cell's address in it.
-  auto cell_at = [&](std::int64_t ui, std::int64_t uj) {
-    const std::int64_t ti = ui >> kTileShift, tj = uj >> kTileShift;
-    double* t;
-    if (direct) {
-      double*& d = directory[static_cast<std::size_t>((ti - t_i0) * n_tj + (tj - t_j0))];
-      if (!d) d = tile(static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj));
-      t = d;
-    } else {
-      t = tile(static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj));
-    }
-    return t + (ui & kTileMask) * kTileStride + (uj & kTileMask);
-  };
+  // next one looked up (TileDirectory). Coordinates: global cell + kMaxIndex, in [0, 2^29).
+  auto tiles = tile_directory(lo, hi, true, [this](std::uint64_t key) { return tile(key); });
+  auto cell_at = [&tiles](std::int64_t ui, std::int64_t uj) { return tiles.cell(ui, uj); };
   const std::int64_t ai = sensor.i + kMaxIndex, aj = sensor.j + kMaxIndex;
   for (std::size_t k = 0; k < ends.size(); ++k) {
     const std::int64_t di = ends[k].i + kMaxIndex - ai, dj = ends[k].j + kMaxIndex - aj;
@@ -337,24 +364,9 @@ void OccupancyGrid::cast_band(Cell sensor, const std::vector<Cell>& ends, const 
   // directory of those under the box (one pointer a tile), as cast() finds them.
   const std::int64_t C = cols();
   double* const buf = data_ ? data_->data() : nullptr;
-  const std::int64_t t_i0 = (lo.i + kMaxIndex) >> kTileShift, t_j0 = (lo.j + kMaxIndex) >> kTileShift;
-  const std::int64_t n_ti = ((hi.i + kMaxIndex) >> kTileShift) - t_i0 + 1;
-  const std::int64_t n_tj = ((hi.j + kMaxIndex) >> kTileShift) - t_j0 + 1;
-  constexpr std::int64_t kDirectory = std::int64_t(1) << 16;
-  const bool direct = !data_ && n_ti <= kDirectory / n_tj;
-  std::vector<double*> directory(direct ? static_cast<std::size_t>(n_ti * n_tj) : 0, nullptr);
+  auto tiles = tile_directory(lo, hi, !data_, [this](std::uint64_t key) { return tile(key); });
   auto tiled_at = [&](std::int64_t i, std::int64_t j) -> double* {
-    const std::int64_t ui = i + lo.i + kMaxIndex, uj = j + lo.j + kMaxIndex;
-    const std::int64_t ti = ui >> kTileShift, tj = uj >> kTileShift;
-    double* t;
-    if (direct) {
-      double*& d = directory[static_cast<std::size_t>((ti - t_i0) * n_tj + (tj - t_j0))];
-      if (!d) d = tile(static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj));
-      t = d;
-    } else {
-      t = tile(static_cast<std::uint64_t>(ti) << 32 | static_cast<std::uint64_t>(tj));
-    }
-    return t + (ui & kTileMask) * kTileStride + (uj & kTileMask);
+    return tiles.cell(i + lo.i + kMaxIndex, j + lo.j + kMaxIndex);
   };
   // The scan's hit cells: one byte a cell of the box's rows (a fixed grid's whole rows, so
   // that a cell's mark and its log-odds share one offset), cleared again after the scan; or a
