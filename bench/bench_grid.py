@@ -9,8 +9,8 @@ maps are identical cell for cell.
 Then the grid's insert against the plain C++ loop (the textbook integer Bresenham walk over a
 dense buffer, bounds checked per cell: lidarmap._core.insert_plain), on the same scans in the
 same run: the insert timed with its Python call, the plain loop inside C++; the ratio per
-scan, and whether both give the same cells. Also the default preset's ray model (obstacle
-band and hits winning within a scan) against the same plain loop.
+scan, and whether both give the same cells. Also the banded ray model (obstacle band and hits
+winning within a scan, ``lidarmap.core.defaults.BANDED_GRID``) against the same plain loop.
 
 Then the growable grid: the same scans into a growable grid (which must give the same cells as
 the fixed one), and a walk of scans with 6 m range every 0.5 m along a 60 m path at 20 mm
@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from thesis_grid import thesis_insert  # noqa: E402
 
 import lidarmap  # noqa: E402
-from lidarmap.core.defaults import DEFAULT_GRID  # noqa: E402
+from lidarmap.core.defaults import BANDED_GRID  # noqa: E402
 
 SIZE = 4.0
 POSES = [(0.0, 0.0, 0.0), (0.3, -0.2, 0.6), (-0.4, 0.35, 2.2)]
@@ -137,9 +137,9 @@ def plain_table(scans, repeats: int) -> bool:
         ("room, 600 beams <= 1 m", scans, SIZE, 0.01),
         ("361 beams, 2-8 m", long, 20.0, 0.05),
     ]
-    # The default preset's ray model (obstacle band, hits win) on the same rays: more work than
+    # The banded ray model (obstacle band, hits win) on the same rays: more work than
     # Algorithm 1 (two passes), so its cells differ from the plain loop's by design.
-    band = {k: DEFAULT_GRID[k] for k in ("band", "band_per_m", "hits_win")}
+    band = dict(BANDED_GRID)
     for model, rows in (("Algorithm 1", cases), ("band, hits win", [cases[1], (*cases[2][:3], 0.02)])):
         for name, sc, size, res in rows:
             ours, plain, same = time_against_plain(sc, res, size, repeats, **({} if model == "Algorithm 1" else band))
@@ -290,10 +290,10 @@ def main() -> int:
         f"\nGrowable walk: {len(walk)} scans of {BEAMS} beams (<= 6.9 m) along a 60 m L-shaped path, 20 mm cells: "
         f"median {t_scan:.3f} ms per scan, {t_total:.2f} s for the walk, grid memory {mem}"
     )
-    band = {k: DEFAULT_GRID[k] for k in ("band", "band_per_m", "hits_win")}
+    band = dict(BANDED_GRID)
     t_scan, t_total, mem = time_walk(walk, 0.02, max(1, args.repeats // 5), **band)
     print(
-        f"  with the default preset's ray model (band, hits win): median {t_scan:.3f} ms per scan, "
+        f"  with the banded ray model (band, hits win): median {t_scan:.3f} ms per scan, "
         f"{t_total:.2f} s for the walk, grid memory {mem}"
     )
     if not ok:

@@ -1,21 +1,24 @@
 """How solid the walls of a virtual run's map are (lidarmap.accuracy.walls).
 
-    python bench/wall_cells.py [--scenario office-loop] [--seeds 0] [--preset default]
+    python bench/wall_cells.py [--scenario office-loop] [--seeds 0] [--preset default] [--banded]
 
 Simulates the scenario, maps it as ``lidarmap demo`` does (the map written to map.pgm: the
 loop-closed one with the default preset) and prints, per seed, the fraction of the visible
 true wall cells marked occupied (within one cell and exactly) and the fraction of visible
-free cells marked occupied.
+free cells marked occupied. ``--banded`` maps with the banded ray model
+(``lidarmap.core.defaults.BANDED_GRID``) instead of the preset's.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
 from lidarmap.accuracy.walls import wall_quality
 from lidarmap.config import MapperConfig
+from lidarmap.core.defaults import BANDED_GRID
 from lidarmap.mapping.pipeline import run_scenario
 
 
@@ -24,11 +27,15 @@ def main() -> None:
     ap.add_argument("--scenario", default="office-loop")
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--preset", default="default")
+    ap.add_argument("--banded", action="store_true", help="the banded ray model (BANDED_GRID)")
     a = ap.parse_args()
     print("| seed | wall cells | found (±1 cell) | found (exact) | free cells | free marked occupied |")
     print("| --- | --- | --- | --- | --- | --- |")
     for seed in (int(s) for s in a.seeds.split(",")):
-        run = run_scenario(a.scenario, config=MapperConfig.preset(a.preset), seed=seed)
+        cfg = MapperConfig.preset(a.preset)
+        if a.banded:
+            cfg.grid = dataclasses.replace(cfg.grid, **BANDED_GRID)
+        run = run_scenario(a.scenario, config=cfg, seed=seed)
         sc, truth = run.info["scenario"], run.groundtruth
         times = run.mapper.corrected[:, 0]
         poses = np.column_stack([np.interp(times, truth[:, 0], truth[:, k]) for k in (1, 2)] + [np.zeros(len(times))])

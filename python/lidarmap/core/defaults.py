@@ -83,11 +83,15 @@ DEFAULT_GRID = MappingProxyType(
         "clamp": 10.0,
         "growable": True,
         "max_size": None,
-        # The obstacle band alpha(z) = band + band_per_m * z: two cells (the sensor's cell and
-        # the hit's: where a ray starts and ends is known to a cell each) plus one standard
-        # deviation of the X4's range noise beyond 1 m (3.5 % of the range).
+        # Algorithm 1's ray model: a band moves the boards' faces by its cells (BANDED_GRID).
         "band": 0.0,
         "band_per_m": 0.0,
         "hits_win": False,
     }
 )
+
+#: The banded ray model, a setting of the grid (off in both presets): the obstacle band
+#: alpha(z) = band + band_per_m * z is two cells (the sensor's cell and the hit's: where a ray
+#: starts and ends is known to a cell each) plus one standard deviation of the X4's range
+#: noise beyond 1 m (3.5 % of the range), and hits win within a scan.
+BANDED_GRID = MappingProxyType({"band": 0.04, "band_per_m": 0.035, "hits_win": True})
