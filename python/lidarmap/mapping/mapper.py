@@ -456,7 +456,7 @@ class Mapper:
         if self.calibration is None:
             return delta
         self.calibration.add_odometry(delta)
-        d, th = self.calibration.correct(float(delta[0]), float(delta[2]))
+        _, th = self.calibration.correct(float(delta[0]), float(delta[2]))
         k = self.calibration.distance_scale
         return np.array([k * delta[0], k * delta[1], th])
 
