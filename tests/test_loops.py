@@ -11,20 +11,22 @@ import pytest
 from lidarmap.config import LoopConfig, MapperConfig
 from lidarmap.mapper import Mapper
 from lidarmap.loops import close_loops, find_closures
+from lidarmap.mapping.loops import loop_gates
 from lidarmap.se2 import compose, inverse
 from lidarmap.synthetic import room_segments, scan
 
 
-def _two_laps(drift_per_step=(0.0, 0.0, math.radians(0.15)), n=80, seed=0):
+def _two_laps(drift_per_step=(0.0, 0.0, math.radians(0.15)), n=80, seed=0, noise=0.01):
     """Keyframes on a 1.6 m circle in a 8 m room, driven twice (n per lap), with the scans
-    each keyframe sees, and estimates that drift by ``drift_per_step`` per keyframe."""
+    each keyframe sees (range noise ``noise`` m), and estimates that drift by
+    ``drift_per_step`` per keyframe."""
     rng = np.random.default_rng(seed)
     segs = room_segments(4.0)
     truth = []
     for k in range(2 * n):
         a = 2 * np.pi * k / n
         truth.append(np.array([1.6 * math.cos(a) - 0.5, 1.6 * math.sin(a) - 0.3, a + np.pi / 2]))
-    scans = [scan(p, n=360, noise=0.01, segments=segs, rng=rng) for p in truth]
+    scans = [scan(p, n=360, noise=noise, segments=segs, rng=rng) for p in truth]
     est = [truth[0]]
     for k in range(1, 2 * n):
         step = compose(inverse(truth[k - 1]), truth[k])
@@ -111,3 +113,37 @@ def test_mapper_closes_the_loops_of_the_cluttered_room(tmp_path):
     # The thesis preset closes no loops and writes no loop-closed trajectory.
     thesis = Mapper(MapperConfig.preset("thesis"))
     assert thesis.close_loops() is None and thesis.optimized is None
+
+
+def test_loop_gates_follow_the_sensor_a_sharp_one_keeps_the_configured_gates():
+    truth, est, scans = _two_laps()  # 1 cm range noise
+    g = loop_gates(est, scans, LoopConfig())
+    cfg = LoopConfig()
+    assert g.references == 100
+    assert (g.min_fitness, g.max_rmse, g.max_position_sigma, g.max_heading_sigma) == (
+        cfg.min_fitness,
+        cfg.max_rmse,
+        cfg.max_position_sigma,
+        cfg.max_heading_sigma,
+    )
+    off = loop_gates(est, scans, dataclasses.replace(cfg, adaptive_gates=False))
+    assert off.references == 0 and off.max_rmse == cfg.max_rmse
+
+
+def test_loop_gates_widen_for_a_noisy_sensor_and_its_closures_are_right():
+    """9 cm range noise: the configured gates (made for a sharp sensor) take 3 closures;
+    the gates measured on the log's own sequential matches take about 20, each within a
+    few cm of the true relative pose, and the graph lands on the truth."""
+    truth, est, scans = _two_laps(noise=0.09)
+    cfg = LoopConfig()
+    g = loop_gates(est, scans, cfg)
+    assert g.max_rmse > cfg.max_rmse and g.max_position_sigma > cfg.max_position_sigma
+    fixed = find_closures(est, scans, dataclasses.replace(cfg, adaptive_gates=False))
+    found = find_closures(est, scans, cfg)
+    assert len(fixed) <= 6 and len(found) >= 15
+    for c in found:
+        want = compose(inverse(truth[c.old]), truth[c.new])
+        assert np.hypot(*(c.relative[:2] - want[:2])) < 0.08 and abs(c.relative[2] - want[2]) < math.radians(1.5)
+    res = close_loops(est, scans, cfg)
+    assert res.gates == g
+    assert np.hypot(*(res.poses[:, :2] - truth[:, :2]).T).max() < 0.1

@@ -285,6 +285,7 @@ class LoopConfig:
     max_correction: List[float] = field(default_factory=lambda: [1.5, 0.35])
     max_position_sigma: float = 0.01
     max_heading_sigma: float = 0.005
+    adaptive_gates: bool = True
     covariance_scale: float = 10.0
     covariance_floor: List[float] = field(default_factory=lambda: [1e-4, 1e-4, 1e-4])
     odometry_sigma: List[float] = field(default_factory=lambda: [0.01, 0.005])

@@ -32,7 +32,10 @@ from ..core.icp import IcpMatcher
 from ..core.se2 import _between, _pose_of, pose_to_matrix
 from ..core._validate import as_points, as_poses
 
-__all__ = ["LoopClosure", "LoopResult", "close_loops"]
+__all__ = ["LoopClosure", "LoopGates", "LoopResult", "close_loops", "loop_gates"]
+
+# The fine stage's ICP, for loop alignments and for the reference alignments of loop_gates.
+_FINE = dict(max_iterations=50, tolerance=1e-6, method="point_to_line", kernel="cauchy")
 
 
 @dataclass
@@ -48,16 +51,32 @@ class LoopClosure:
     covariance: np.ndarray = field(repr=False)
 
 
+@dataclass(frozen=True)
+class LoopGates:
+    """What a loop alignment must reach to be taken: fitness at least ``min_fitness``, RMSE
+    at most ``max_rmse`` (m), the largest position standard deviation at most
+    ``max_position_sigma`` (m) and the heading's at most ``max_heading_sigma`` (rad).
+    ``references`` is the number of sequential alignments they were measured on (0: the
+    configuration's values, unchanged)."""
+
+    min_fitness: float
+    max_rmse: float
+    max_position_sigma: float
+    max_heading_sigma: float
+    references: int = 0
+
+
 @dataclass
 class LoopResult:
-    """Optimised keyframe poses (K, 3), the closures used, and the graph's chi^2 before and
-    after the last optimisation."""
+    """Optimised keyframe poses (K, 3), the closures used, the graph's chi^2 before and
+    after the last optimisation, and the gates the closures passed (:func:`loop_gates`)."""
 
     poses: np.ndarray
     closures: List[LoopClosure]
     rounds: int
     chi2_initial: float = 0.0
     chi2_final: float = 0.0
+    gates: Optional[LoopGates] = None
 
 
 def sequential_information(relative: np.ndarray, cfg) -> np.ndarray:
@@ -129,13 +148,76 @@ def _inputs(poses, scans, cfg):
     return est, [as_points(s, f"scans[{k}]") for k, s in enumerate(scans)]
 
 
-def find_closures(poses, scans: Sequence[np.ndarray], cfg, known=frozenset()) -> List[LoopClosure]:
+#: sequential alignments that loop_gates measures, spread evenly over the keyframes
+GATE_REFERENCES = 100
+
+
+def loop_gates(poses, scans: Sequence[np.ndarray], cfg) -> LoopGates:
+    """The gates loop alignments must pass, from this log's own true matches.
+
+    A closure's scan is judged against what the same sensor reaches in the same building:
+    up to :data:`GATE_REFERENCES` keyframes, spread evenly, are aligned (the fine stage's
+    point-to-line ICP, from the EKF's relative pose) to the submap of the keyframes just
+    before them, a match known to be right. A loop alignment must then fit at least as well
+    as 90 % of these: fitness at least their 10th percentile, RMSE at most their 90th. The
+    configuration's ``min_fitness`` and ``max_rmse`` are the strictest the gates get: a
+    sharp sensor keeps them; a noisier one, or one with fewer or longer beams, whose right
+    matches fit less tightly, has them widened to what its right matches reach. The
+    standard-deviation gates (``max_position_sigma``, ``max_heading_sigma``) widen by the
+    RMSE gate's factor: ICP's standard deviations are the residuals' times the geometry's,
+    so the geometry must still constrain every direction as much (a corridor stays refused,
+    however often the log drives along one). With ``cfg.adaptive_gates`` off, or fewer than
+    10 reference alignments, the configuration's values are used.
+
+    ``poses`` (K, 3) m and rad, ``scans`` K point sets (N_k, 2) m in their keyframes'
+    frames, ``cfg`` a :class:`lidarmap.config.LoopConfig`."""
+    return _loop_gates(*_inputs(poses, scans, cfg), cfg)
+
+
+def _loop_gates(poses: np.ndarray, scans: List[np.ndarray], cfg) -> LoopGates:
+    fixed = LoopGates(cfg.min_fitness, cfg.max_rmse, cfg.max_position_sigma, cfg.max_heading_sigma)
+    h = max(int(cfg.submap_keyframes), 1)
+    if not cfg.adaptive_gates or len(poses) < 2 * h + 2 + 10:
+        return fixed
+    rows = []
+    for k in np.unique(np.linspace(2 * h + 1, len(poses) - 1, GATE_REFERENCES).astype(int)):
+        j = int(k) - h - 1  # its submap: keyframes k - 2h - 1 .. k - 1
+        sub = _submap(poses, scans, j, h, cfg.voxel)
+        if len(sub) < 20 or len(scans[k]) < 20:
+            continue
+        init = pose_to_matrix(_between(poses[j], poses[k]))
+        fine = IcpMatcher(sub).align(
+            scans[k], init=init, **_FINE, max_distance=cfg.max_distance, kernel_scale=0.3 * cfg.max_distance
+        )
+        if math.isfinite(fine.fitness) and math.isfinite(fine.rmse):
+            rows.append((fine.fitness, fine.rmse))
+    if len(rows) < 10:
+        return fixed
+    r = np.asarray(rows)
+    rmse = max(cfg.max_rmse, float(np.percentile(r[:, 1], 90)))
+    # ICP's standard deviations are the residuals' times the geometry's: residuals w times
+    # larger widen them w times, and every direction must still be constrained as much.
+    wider = rmse / cfg.max_rmse if cfg.max_rmse > 0 and math.isfinite(cfg.max_rmse) else 1.0
+    return LoopGates(
+        min(cfg.min_fitness, float(np.percentile(r[:, 0], 10))),
+        rmse,
+        cfg.max_position_sigma * wider,
+        cfg.max_heading_sigma * wider,
+        len(r),
+    )
+
+
+def find_closures(
+    poses, scans: Sequence[np.ndarray], cfg, known=frozenset(), gates: Optional[LoopGates] = None
+) -> List[LoopClosure]:
     """Loop edges between keyframes at least ``min_separation`` apart whose estimated
     positions are within ``search_radius`` m (pairs in ``known`` are skipped).
 
     ``poses`` (K, 3) m and rad, ``scans`` K point sets (N_k, 2) m in their keyframes'
-    frames, ``cfg`` a :class:`lidarmap.config.LoopConfig`."""
-    return _find_closures(*_inputs(poses, scans, cfg), cfg, known)
+    frames, ``cfg`` a :class:`lidarmap.config.LoopConfig`; ``gates`` the
+    :class:`LoopGates` to pass (default: :func:`loop_gates` of these keyframes)."""
+    est, scans = _inputs(poses, scans, cfg)
+    return _find_closures(est, scans, cfg, known, _loop_gates(est, scans, cfg) if gates is None else gates)
 
 
 def search_windows(poses: np.ndarray, k: int, cfg) -> Tuple[np.ndarray, np.ndarray]:
@@ -153,7 +235,7 @@ def search_windows(poses: np.ndarray, k: int, cfg) -> Tuple[np.ndarray, np.ndarr
     return lin, ang
 
 
-def _find_closures(poses: np.ndarray, scans: List[np.ndarray], cfg, known) -> List[LoopClosure]:
+def _find_closures(poses: np.ndarray, scans: List[np.ndarray], cfg, known, gates: LoopGates) -> List[LoopClosure]:
     """:func:`find_closures` on inputs :func:`_inputs` has checked."""
     n = len(poses)
     if n <= cfg.min_separation:
@@ -175,14 +257,14 @@ def _find_closures(poses: np.ndarray, scans: List[np.ndarray], cfg, known) -> Li
         found = False
         if near:
             last_searched = k
-            found = _local_closures(k, near, poses, scans, cfg, known, submaps, out)
+            found = _local_closures(k, near, poses, scans, cfg, gates, known, submaps, out)
         # Nothing found near the estimate: maybe it drifted away from a place seen before.
         # The correlative search looks, every global_stride keyframes at most.
         if found:
             closed_at = k
         elif cfg.global_search and k - last_global >= cfg.global_stride and k - closed_at >= cfg.global_stride:
             last_global = k
-            closure = _global_closure(k, poses, scans, cfg, known, submaps)
+            closure = _global_closure(k, poses, scans, cfg, gates, known, submaps)
             if closure is not None:
                 out.append(closure)
                 closed_at = last_searched = k
@@ -190,7 +272,7 @@ def _find_closures(poses: np.ndarray, scans: List[np.ndarray], cfg, known) -> Li
 
 
 def _local_closures(
-    k: int, near, poses: np.ndarray, scans: List[np.ndarray], cfg, known, submaps: "_Submaps", out
+    k: int, near, poses: np.ndarray, scans: List[np.ndarray], cfg, gates: LoopGates, known, submaps: "_Submaps", out
 ) -> bool:
     """ICP of keyframe k against the nearest old keyframe of each earlier visit among
     ``near``; appends the closures to ``out`` and says whether there was one."""
@@ -210,14 +292,16 @@ def _local_closures(
         icp = submaps.icp(j)
         if icp is None:
             continue
-        closure = _align(k, j, poses, scans[k], icp, cfg)
+        closure = _align(k, j, poses, scans[k], icp, cfg, gates)
         if closure is not None:
             out.append(closure)
             found = True
     return found
 
 
-def _global_closure(k: int, poses: np.ndarray, scans: List[np.ndarray], cfg, known, submaps: "_Submaps"):
+def _global_closure(
+    k: int, poses: np.ndarray, scans: List[np.ndarray], cfg, gates: LoopGates, known, submaps: "_Submaps"
+):
     """The correlative (branch-and-bound) search of keyframe k's scan against the submaps
     of older keyframes within their drift windows (:func:`search_windows`), best score
     first, each candidate verified by ICP as the local search's are. Returns the first
@@ -260,20 +344,20 @@ def _global_closure(k: int, poses: np.ndarray, scans: List[np.ndarray], cfg, kno
         icp = submaps.icp(j)
         if icp is None:
             continue
-        closure = _verify(k, j, pose, scans[k], icp[1], cfg)
+        closure = _verify(k, j, pose, scans[k], icp[1], cfg, gates)
         if closure is not None:
             return closure
     return None
 
 
-def _verify(k: int, j: int, start, scan: np.ndarray, fine_m, cfg):
+def _verify(k: int, j: int, start, scan: np.ndarray, fine_m, cfg, gates: LoopGates):
     """ICP from a correlative pose; the closure when it explains the scan tightly and
     constrains every direction (as :func:`_align`'s fine stage), else None."""
     slide = 2.0 * cfg.global_resolution + cfg.max_distance  # ICP slid away from the correlative optimum
-    return _fine(k, j, scan, fine_m, cfg, pose_to_matrix(start), np.asarray(start), (slide, 0.1))
+    return _fine(k, j, scan, fine_m, cfg, gates, pose_to_matrix(start), np.asarray(start), (slide, 0.1))
 
 
-def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
+def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg, gates: LoopGates):
     coarse_m, fine_m = matchers
     init = pose_to_matrix(_between(poses[j], poses[k]))
     coarse = coarse_m.align(
@@ -286,26 +370,17 @@ def _align(k: int, j: int, poses: np.ndarray, scan: np.ndarray, matchers, cfg):
         kernel="cauchy",
         kernel_scale=0.5 * cfg.coarse_distance,
     )
-    if coarse.correspondences < 10 or coarse.fitness < cfg.min_fitness:
+    if coarse.correspondences < 10 or coarse.fitness < gates.min_fitness:
         return None  # within the wide gate too little of the scan meets the submap: no overlap
-    return _fine(k, j, scan, fine_m, cfg, coarse.matrix, _pose_of(init), cfg.max_correction)
+    return _fine(k, j, scan, fine_m, cfg, gates, coarse.matrix, _pose_of(init), cfg.max_correction)
 
 
-def _fine(k: int, j: int, scan: np.ndarray, fine_m, cfg, init: np.ndarray, start, max_move):
+def _fine(k: int, j: int, scan: np.ndarray, fine_m, cfg, gates: LoopGates, init: np.ndarray, start, max_move):
     """The fine stage of both searches: point-to-line ICP from ``init``; the closure when it
-    explains the scan tightly, moved at most ``max_move`` (m, rad) from ``start`` and
-    constrains every direction, else None."""
-    fine = fine_m.align(
-        scan,
-        init=init,
-        max_distance=cfg.max_distance,
-        max_iterations=50,
-        tolerance=1e-6,
-        method="point_to_line",
-        kernel="cauchy",
-        kernel_scale=0.3 * cfg.max_distance,
-    )
-    if not (fine.fitness >= cfg.min_fitness and fine.rmse <= cfg.max_rmse):
+    passes the ``gates`` (explains the scan tightly and constrains every direction) and
+    moved at most ``max_move`` (m, rad) from ``start``, else None."""
+    fine = fine_m.align(scan, init=init, **_FINE, max_distance=cfg.max_distance, kernel_scale=0.3 * cfg.max_distance)
+    if not (fine.fitness >= gates.min_fitness and fine.rmse <= gates.max_rmse):
         return None
     rel = _pose_of(fine.matrix)
     d = _between(start, rel)
@@ -313,7 +388,7 @@ def _fine(k: int, j: int, scan: np.ndarray, fine_m, cfg, init: np.ndarray, start
         return None
     cov = 0.5 * (fine.covariance + fine.covariance.T)
     ev = np.linalg.eigvalsh(cov[:2, :2])
-    if not (ev.max() <= cfg.max_position_sigma**2 and cov[2, 2] <= cfg.max_heading_sigma**2):
+    if not (ev.max() <= gates.max_position_sigma**2 and cov[2, 2] <= gates.max_heading_sigma**2):
         return None  # a corridor or a single wall: some direction is not constrained
     return LoopClosure(j, k, rel, float(fine.fitness), float(fine.rmse), cov)
 
@@ -359,13 +434,14 @@ def close_loops(poses, scans: Sequence[np.ndarray], cfg) -> LoopResult:
     cfg : a :class:`lidarmap.config.LoopConfig`.
     """
     est, scans = _inputs(poses, scans, cfg)
+    gates = _loop_gates(est, scans, cfg)
     start = est.copy()
     closures: List[LoopClosure] = []
     refused: set = set()
     chi0 = chi1 = 0.0
     rounds = 0
     for _ in range(cfg.rounds):
-        new = _find_closures(est, scans, cfg, frozenset((c.old, c.new) for c in closures) | refused)
+        new = _find_closures(est, scans, cfg, frozenset((c.old, c.new) for c in closures) | refused, gates)
         if not new:
             break
         closures += new
@@ -379,7 +455,7 @@ def close_loops(poses, scans: Sequence[np.ndarray], cfg) -> LoopResult:
             refused |= {(c.old, c.new) for c in bad}
             closures = [c for c in closures if (c.old, c.new) not in refused]
             est, chi0, chi1 = optimise(start, closures, cfg) if closures else (start.copy(), 0.0, 0.0)
-    return LoopResult(est, closures, rounds, chi0, chi1)
+    return LoopResult(est, closures, rounds, chi0, chi1, gates)
 
 
 def closure_error(poses: np.ndarray, c: LoopClosure, cfg) -> float:
