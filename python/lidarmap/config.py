@@ -247,6 +247,11 @@ class LoopConfig:
     min_fitness, max_rmse (m) : the fine alignment must explain this much of the scan this
         tightly; max_correction (m, rad) : and move it at most this far from the estimate;
         max_position_sigma (m), max_heading_sigma (rad) : and constrain every direction.
+    adaptive_gates : widen those gates to what this log's own right matches reach
+        (keyframes aligned to the submap of the keyframes just before them: fitness their
+        10th percentile, RMSE their 90th, the standard deviations by the RMSE's factor),
+        never stricter than the values above, nor looser than ``widest_gates`` (fitness,
+        RMSE m; the tracking's own gates by default): :func:`lidarmap.mapping.loops.loop_gates`.
     covariance_scale, covariance_floor (m^2, m^2, rad^2) : a loop edge's covariance from
         the alignment's.
     odometry_sigma (m, rad), odometry_drift (per m or rad) : standard deviations of the
@@ -286,6 +291,7 @@ class LoopConfig:
     max_position_sigma: float = 0.01
     max_heading_sigma: float = 0.005
     adaptive_gates: bool = True
+    widest_gates: List[float] = field(default_factory=lambda: [0.5, 0.05])
     covariance_scale: float = 10.0
     covariance_floor: List[float] = field(default_factory=lambda: [1e-4, 1e-4, 1e-4])
     odometry_sigma: List[float] = field(default_factory=lambda: [0.01, 0.005])
@@ -511,6 +517,11 @@ class MapperConfig:
             "min_separation >= 1, max_visits >= 1, submap_keyframes >= 0, stride >= 1",
         )
         _check(0.0 <= lp.min_fitness <= 1.0, "loop.min_fitness", "in [0, 1]")
+        _check(
+            len(lp.widest_gates) == 2 and 0.0 <= float(lp.widest_gates[0]) <= 1.0 and float(lp.widest_gates[1]) > 0,
+            "loop.widest_gates",
+            "[fitness in [0, 1], RMSE > 0 m]",
+        )
         _check(
             len(lp.max_correction) == 2 and all(float(v) > 0 for v in lp.max_correction),
             "loop.max_correction",

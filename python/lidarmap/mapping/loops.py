@@ -162,7 +162,8 @@ def loop_gates(poses, scans: Sequence[np.ndarray], cfg) -> LoopGates:
     as 90 % of these: fitness at least their 10th percentile, RMSE at most their 90th. The
     configuration's ``min_fitness`` and ``max_rmse`` are the strictest the gates get: a
     sharp sensor keeps them; a noisier one, or one with fewer or longer beams, whose right
-    matches fit less tightly, has them widened to what its right matches reach. The
+    matches fit less tightly, has them widened to what its right matches reach, but never
+    beyond ``widest_gates`` (fitness, RMSE m: what the tracking accepts of any scan). The
     standard-deviation gates (``max_position_sigma``, ``max_heading_sigma``) widen by the
     RMSE gate's factor: ICP's standard deviations are the residuals' times the geometry's,
     so the geometry must still constrain every direction as much (a corridor stays refused,
@@ -194,12 +195,13 @@ def _loop_gates(poses: np.ndarray, scans: List[np.ndarray], cfg) -> LoopGates:
     if len(rows) < 10:
         return fixed
     r = np.asarray(rows)
-    rmse = max(cfg.max_rmse, float(np.percentile(r[:, 1], 90)))
+    loosest_fitness, loosest_rmse = cfg.widest_gates
+    rmse = min(max(cfg.max_rmse, float(np.percentile(r[:, 1], 90))), max(loosest_rmse, cfg.max_rmse))
     # ICP's standard deviations are the residuals' times the geometry's: residuals w times
     # larger widen them w times, and every direction must still be constrained as much.
     wider = rmse / cfg.max_rmse if cfg.max_rmse > 0 and math.isfinite(cfg.max_rmse) else 1.0
     return LoopGates(
-        min(cfg.min_fitness, float(np.percentile(r[:, 0], 10))),
+        max(min(cfg.min_fitness, float(np.percentile(r[:, 0], 10))), min(loosest_fitness, cfg.min_fitness)),
         rmse,
         cfg.max_position_sigma * wider,
         cfg.max_heading_sigma * wider,
