@@ -11,7 +11,7 @@ from lidarmap.config import LoopConfig, MapperConfig
 from lidarmap.io.clock import DEFAULT_SCAN_PERIOD, scan_clock
 from lidarmap.mapping.loops import close_loops, search_windows
 from lidarmap.mapping.mapper import Mapper
-from lidarmap.mapping.matching import LocalMap, ScanMatcher
+from lidarmap.mapping.matching import LocalMap, MotionReach, ScanMatcher
 from lidarmap.mapping.motion import CONSTANT_VELOCITY_NOISE, increment_sigmas
 from lidarmap.se2 import compose, inverse
 from lidarmap.synthetic import cast_rays, room_segments, scan
@@ -250,3 +250,56 @@ def test_search_windows_grow_with_the_path_travelled():
         lin, np.minimum(cfg.global_window[0] + cfg.global_drift[0] * (10 - np.arange(10)), cfg.global_max_window)
     )
     assert np.all(np.diff(lin) <= 0) and np.all(ang <= math.pi)
+
+
+def _frozen_turn(turn: float, reach: bool):
+    """A robot in a room, a scan every 2 s, weaving 0.5 rad a scan; at scan 25 it turns
+    ``turn`` rad in place and the odometry misses the whole turn (it froze), then goes on
+    right. Returns the corrected trajectory's worst position (m) and heading (rad) errors."""
+    segs = room_segments(4.0)
+    truth = [np.array([-1.5, -0.8, 0.3])]
+    for k in range(1, 40):
+        step = (0.0, 0.0, -turn) if k == 25 else (0.1, 0.0, 0.5 if (k // 4) % 2 else -0.5)
+        truth.append(compose(truth[-1], step))
+    odo = [truth[0]]
+    for k in range(1, len(truth)):
+        odo.append(odo[-1] if k == 25 else compose(odo[-1], compose(inverse(truth[k - 1]), truth[k])))
+    angles = np.linspace(0, 2 * math.pi, 360, endpoint=False)
+    rng = np.random.default_rng(2)
+    cfg = MapperConfig.preset("default")
+    cfg.loop.enabled = False
+    m = Mapper(cfg, start=truth[0])
+    if not reach:
+        m.reach.window = lambda t: (0.0, 0.0)
+    for k, p in enumerate(truth):
+        r = cast_rays(segs, p[:2], p[2] + angles) + rng.normal(0, 0.01, 360)
+        r[~np.isfinite(r)] = 0.0
+        m.add_scan(2.0 * k, r, angles, odometry=tuple(odo[k]))
+    truth = np.array(truth)
+    c = m.corrected
+    return (
+        float(np.hypot(*(c[:, 1:3] - truth[:, :2]).T).max()),
+        float(np.abs(np.angle(np.exp(1j * (c[:, 3] - truth[:, 2])))).max()),
+    )
+
+
+def test_an_odometry_frozen_through_a_turn_is_found_at_once_within_the_robots_reach():
+    """The filter is confident in a prediction that missed a 0.8 rad turn. Searched over
+    the motion the robot can have made in 2 s at the turn rates it has shown (MotionReach),
+    the scan is placed right at once; searched only within the filter's 3-sigma window, it
+    is placed 0.8 rad off and the track restarts a scan later."""
+    pos, head = _frozen_turn(0.8, reach=True)
+    assert pos < 0.01 and head < math.radians(1.0), (pos, head)
+    pos, head = _frozen_turn(0.8, reach=False)
+    assert head > 0.7
+
+
+def test_motion_reach_is_the_speeds_seen_times_the_time_since_the_last_accepted_pose():
+    r = MotionReach(steps=100, min_steps=3)
+    assert r.window(5.0) == (0.0, 0.0)  # nothing seen yet
+    for k in range(21):
+        r.accepted(0.5 * k, (0.2 * k, 0.0, 0.1 * k))  # 0.4 m/s, 0.2 rad/s
+    lin, ang = r.window(10.0 + 2.0)  # 2 s since the last accepted pose
+    assert lin == pytest.approx(1.5 * 0.4 * 2.0) and ang == pytest.approx(1.5 * 0.2 * 2.0)
+    r.accepted(10.5, (100.0, 0.0, 2.0))  # one wrong leap is not a speed: the 90th percentile
+    assert r.window(10.5 + 2.0) == pytest.approx((lin, ang))

@@ -55,7 +55,7 @@ from .assembly import RevolutionAssembler, deskew
 from .calibration import OdometryCalibration
 from ._rows import Rows
 from .keyframes import KeyframeScans
-from .matching import LOST_AFTER, LocalMap, ScanMatcher
+from .matching import LOST_AFTER, LocalMap, MotionReach, ScanMatcher
 from .motion import CONSTANT_VELOCITY_NOISE, MotionInput, increment_sigmas, odometry_sigmas
 from .policy import FilterPolicy
 
@@ -150,6 +150,7 @@ class Mapper:
         self.assembler = RevolutionAssembler()
         self.local_map = LocalMap(c.icp)
         self.matcher = ScanMatcher(c.icp)
+        self.reach = MotionReach()  # how far the robot can have got since its last accepted scan
         self.policy = FilterPolicy(c, self.ekf, self._gyro_heading)
         self.calibration = OdometryCalibration() if c.ekf.calibrate_odometry and c.robot.odometry else None
         # State.
@@ -386,6 +387,7 @@ class Mapper:
                 self._constant_velocity_pose(t),
                 self.ekf.P,
                 lost=self._failures >= LOST_AFTER and self._failures % LOST_AFTER == 0,
+                reach=self.reach.window(t),
             )
             self.stats.recovery_attempts += m.attempts
             self.stats.correlative_attempts += m.correlative
@@ -398,6 +400,7 @@ class Mapper:
                     self._calibration_alignment = (_pose_of(m.result.matrix), self.policy.observation_noise(m.result))
                 self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered, gate=gate)
                 self.stats.gyro_updates = self.policy.gyro_updates
+                self.reach.accepted(t, self.ekf.x)
                 trusted = True
         pose = self.ekf.x
         if self.local_map.wants(pose, trusted):

@@ -10,10 +10,13 @@ search. :class:`ScanMatcher` aligns a scan to it:
    that extrapolation too, and from the prediction rotated in steps of ``recover_step``
    out to +-``recover_angle``;
 3. when still nothing is acceptable, the correlative search (branch and bound, Hess et al.
-   2016) over the filter's 3-sigma window around the prediction, refined by ICP; once the
-   track is lost (``LOST_AFTER`` scans in a row without an acceptable alignment) the window
-   doubles until it spans ``CORRELATIVE_MAX_WINDOW`` m and every heading, on every
-   ``LOST_AFTER``-th scan while the track stays lost (the wide search is the costly one).
+   2016) around the prediction, refined by ICP, over the filter's 3-sigma window or, when
+   that is smaller, the motion the robot can have made since its last accepted alignment
+   at the speeds it has been seen to drive and turn (:class:`MotionReach`: an odometry that
+   froze through a turn leaves the filter confident and wrong); once the track is lost
+   (``LOST_AFTER`` scans in a row without an acceptable alignment) the window doubles until
+   it spans ``CORRELATIVE_MAX_WINDOW`` m and every heading, on every ``LOST_AFTER``-th scan
+   while the track stays lost (the wide search is the costly one).
 
 An alignment is acceptable when it explains enough of the scan (fitness) tightly (RMSE) and
 did not slide far from where it started (``max_shift``, ``max_turn``): point-to-line costs
@@ -36,11 +39,59 @@ from ..config import IcpConfig
 from ..core.icp import IcpMatcher, IcpResult
 from ..core.se2 import _between, _compose, _pose_of, pose_to_matrix
 
-__all__ = ["LocalMap", "Match", "ScanMatcher", "CORRELATIVE_RESOLUTION", "CORRELATIVE_MAX_WINDOW", "LOST_AFTER"]
+__all__ = [
+    "LocalMap",
+    "Match",
+    "MotionReach",
+    "ScanMatcher",
+    "CORRELATIVE_RESOLUTION",
+    "CORRELATIVE_MAX_WINDOW",
+    "LOST_AFTER",
+]
 
 CORRELATIVE_RESOLUTION = 0.05  # m, cells of the local map's likelihood field
 CORRELATIVE_MAX_WINDOW = 2.0  # m, the widest correlative search around the prediction
 LOST_AFTER = 3  # scans in a row without an acceptable alignment: lost
+
+
+class MotionReach:
+    """How far the robot can have moved since its last accepted alignment.
+
+    :meth:`accepted` is told each accepted pose; the robot's speed (m/s) and turn rate
+    (rad/s) between consecutive accepted poses are kept for the last ``steps`` of them.
+    :meth:`window` gives, for a scan at time t, the fastest of each seen, half again, times
+    the time since the last accepted pose: (m, rad). Before ``min_steps`` steps were seen it
+    is (0, 0): nothing is known of the robot yet."""
+
+    MARGIN = 1.5  # the robot may go half again as fast as it has been seen to
+    QUANTILE = 90  # percentile of the speeds seen: a wrong alignment's leap is not a speed
+
+    def __init__(self, steps: int = 100, min_steps: int = 5):
+        self._speeds: Deque[float] = deque(maxlen=steps)
+        self._turns: Deque[float] = deque(maxlen=steps)
+        self._min_steps = int(min_steps)
+        self._last: Optional[tuple] = None
+
+    def accepted(self, t: float, pose) -> None:
+        """An accepted alignment at time t (s), pose (x m, y m, theta rad)."""
+        if self._last is not None:
+            t0, p0 = self._last
+            dt = t - t0
+            if dt > 1e-6:
+                d = _between(p0, pose)
+                self._speeds.append(math.hypot(d[0], d[1]) / dt)
+                self._turns.append(abs(d[2]) / dt)
+        self._last = (float(t), np.asarray(pose, dtype=np.float64).copy())
+
+    def window(self, t: float) -> tuple:
+        """(m, rad) the robot can have moved and turned since its last accepted pose."""
+        if self._last is None or len(self._speeds) < self._min_steps:
+            return 0.0, 0.0
+        dt = max(t - self._last[0], 0.0)
+        q = self.QUANTILE
+        return self.MARGIN * float(np.percentile(self._speeds, q)) * dt, self.MARGIN * float(
+            np.percentile(self._turns, q)
+        ) * dt
 
 
 class LocalMap:
@@ -147,11 +198,19 @@ class ScanMatcher:
         return not self.judge(r, start)
 
     def match(
-        self, pts: np.ndarray, local: LocalMap, pred: np.ndarray, cv: Optional[np.ndarray], P: np.ndarray, lost: bool
+        self,
+        pts: np.ndarray,
+        local: LocalMap,
+        pred: np.ndarray,
+        cv: Optional[np.ndarray],
+        P: np.ndarray,
+        lost: bool,
+        reach: tuple = (0.0, 0.0),
     ) -> Match:
         """Align ``pts`` (sensor frame) to ``local`` from the prediction ``pred`` (covariance
         ``P``), with the constant-velocity pose ``cv`` (or None) as another start; ``lost``
-        lets the correlative search widen."""
+        lets the correlative search widen; ``reach`` (m, rad) is the least window it
+        searches (:meth:`MotionReach.window`)."""
         i = self.cfg
         best = self.icp(pts, local.matcher, pose_to_matrix(pred))
         out = Match(best, self.judge(best, pred), False)
@@ -171,7 +230,7 @@ class ScanMatcher:
             self._try(out, pts, local, start)
             out.attempts += 1
         if not out.ok:
-            self._correlative(out, pts, local, pred, P, lost)
+            self._correlative(out, pts, local, pred, P, lost, reach)
         return out
 
     def _try(self, out: Match, pts: np.ndarray, local: LocalMap, start: np.ndarray) -> None:
@@ -181,14 +240,15 @@ class ScanMatcher:
             out.result, out.why, out.recovered = r, why, True
 
     def _correlative(
-        self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray, lost: bool
+        self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray, lost: bool, reach
     ) -> None:
-        """The correlative search over the 3-sigma window of ``P`` (at least 0.25 m and 0.1
-        rad), doubled while lost and nothing acceptable was found."""
+        """The correlative search over the 3-sigma window of ``P`` or the ``reach`` (m, rad),
+        whichever is wider (at least 0.25 m and 0.1 rad), doubled while lost and nothing
+        acceptable was found."""
         if len(pts) < 3:
             return
-        lin = max(3.0 * math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2]).max()), 0.0)), 0.25)
-        ang = max(3.0 * math.sqrt(max(float(P[2, 2]), 0.0)), 0.1)
+        lin = max(3.0 * math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2]).max()), 0.0)), 0.25, reach[0])
+        ang = max(3.0 * math.sqrt(max(float(P[2, 2]), 0.0)), 0.1, reach[1])
         while not out.ok:
             lw, aw = min(lin, CORRELATIVE_MAX_WINDOW), min(ang, math.pi)
             res = local.field().match(pts, pred, lw, aw)
