@@ -232,7 +232,17 @@ def test_the_global_search_closes_a_revisit_that_the_local_search_misses():
     assert not any(c.new >= 96 for c in local_only.closures)
     # Searched every 10 keyframes (the default samples every 20, for cost, and on this short
     # revisit lands on keyframe 110, whose candidate submap does not verify).
-    res = close_loops(est, scans, LoopConfig(global_stride=10))
+    # With the gates measured on these keyframes (slightly wider: RMSE 3.3 cm) the same
+    # revisit closes (0 -> 90, 1.1 cm from the truth) and four more closures join the tail;
+    # one of them slid 8.7 cm along the corridor and pulls the end 1.67 m off.
+    adaptive = close_loops(est, scans, LoopConfig(global_stride=10))
+    assert adaptive.gates.references > 0
+    assert any(c.new >= 90 and c.old < 12 for c in adaptive.closures)
+    for c in adaptive.closures:
+        want = compose(inverse(truth[c.old]), truth[c.new])
+        assert math.hypot(*(c.relative[:2] - want[:2])) < 0.1
+    # With the configured gates alone:
+    res = close_loops(est, scans, LoopConfig(global_stride=10, adaptive_gates=False))
     assert any(c.new >= 96 and c.old < 12 for c in res.closures)
     # The closure measures the true relative pose, and the optimised end lands on the truth.
     for c in (c for c in res.closures if c.new >= 96 and c.old < 12):
@@ -303,3 +313,25 @@ def test_motion_reach_is_the_speeds_seen_times_the_time_since_the_last_accepted_
     assert lin == pytest.approx(1.5 * 0.4 * 2.0) and ang == pytest.approx(1.5 * 0.2 * 2.0)
     r.accepted(10.5, (100.0, 0.0, 2.0))  # one wrong leap is not a speed: the 90th percentile
     assert r.window(10.5 + 2.0) == pytest.approx((lin, ang))
+
+
+def test_the_rmse_gate_follows_the_residuals_of_the_accepted_alignments():
+    """A sharp sensor keeps the configured 5 cm gate; one whose right alignments leave 4.4 cm
+    residuals (the Acapulco log) gets half again their median; never beyond 0.7 of the
+    correspondence gate, where the RMSE says nothing."""
+    from types import SimpleNamespace
+
+    from lidarmap.config import IcpConfig
+
+    def gate(rmse, n=20, **kw):
+        m = ScanMatcher(IcpConfig(**kw))
+        for _ in range(n):
+            m.accepted(SimpleNamespace(rmse=rmse))
+        return m.max_rmse
+
+    assert gate(0.044, n=ScanMatcher.RMSE_MIN_SEEN - 1) == 0.05  # too few seen yet
+    assert gate(0.02) == 0.05
+    assert gate(0.044) == pytest.approx(0.066)
+    assert gate(0.09) == pytest.approx(0.07)
+    assert gate(0.044, adaptive_rmse=False) == 0.05
+    assert gate(0.044, max_rmse=float("inf")) == float("inf")
