@@ -171,7 +171,9 @@ def run(args) -> int:
 
     print(f"map: {SCENARIO} seed 0 (default preset), map frame to world: {np.round(A, 4)} (x m, y m, rad)")
     print(f"joins: seed 1, {args.joins} windows of {args.window:g} s (RNG seed {args.seed})\n")
-    print("| join | at s | found | searches | found after s | converged after s | cm at 3 s | deg at 3 s | worst cm | worst deg | map cm |")
+    print(
+        "| join | at s | found | searches | found after s | converged after s | cm at 3 s | deg at 3 s | worst cm | worst deg | map cm |"
+    )
     print("| ---: | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in rows:
         print(
@@ -183,7 +185,9 @@ def run(args) -> int:
     found = sum(r["found"] for r in rows)
     n_ok = sum(r["ok"] for r in rows)
     print()
-    print(f"found: {found} of {len(rows)}; at 3 s median {f(statistics.median(e3) if e3 else math.inf, 100)} cm, worst {f(max(e3) if e3 else math.inf, 100)} cm / {f(max(r['h3'] for r in rows), 180 / math.pi, '{:.2f}')} deg")
+    print(
+        f"found: {found} of {len(rows)}; at 3 s median {f(statistics.median(e3) if e3 else math.inf, 100)} cm, worst {f(max(e3) if e3 else math.inf, 100)} cm / {f(max(r['h3'] for r in rows), 180 / math.pi, '{:.2f}')} deg"
+    )
     print(f"tracking: {data_t:.1f} s of data in {cpu_t:.2f} CPU s = {data_t / max(cpu_t, 1e-9):.1f}x real time")
     print(f"global search: {data_s:.1f} s of data in {cpu_s:.2f} CPU s = {data_s / max(cpu_s, 1e-9):.1f}x real time")
     print(f"loading the session: median {statistics.median(build):.2f} CPU s")
@@ -196,7 +200,9 @@ def main(argv=None) -> int:
     ap.add_argument("--joins", type=int, default=20, help="random join points (default 20)")
     ap.add_argument("--window", type=float, default=8.0, help="s of data after each join (default 8)")
     ap.add_argument("--seed", type=int, default=7, help="seed of the join times' RNG (default 7)")
-    ap.add_argument("--map", default=None, help="folder to keep the mapped session in and reuse (default: a temporary one)")
+    ap.add_argument(
+        "--map", default=None, help="folder to keep the mapped session in and reuse (default: a temporary one)"
+    )
     return run(ap.parse_args(argv))
 
 

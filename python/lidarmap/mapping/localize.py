@@ -35,7 +35,7 @@ class _FixedMap(LocalMap):
 
     def __init__(self, cfg, points: np.ndarray):
         super().__init__(cfg)
-        self.points = _core.voxel_downsample(np.ascontiguousarray(points), cfg.voxel)
+        self.points = np.ascontiguousarray(points)
         self.matcher = IcpMatcher(self.points)
         self.pose = np.zeros(3)
 
@@ -57,6 +57,31 @@ class _ReadOnlyGrid:
 
     def __getattr__(self, name):
         return getattr(self._grid, name)
+
+
+def supported_points(points: np.ndarray, voxel: float, evidence: float) -> np.ndarray:
+    """The map's points where the evidence is: one point per voxel of side ``voxel`` (m), the
+    mean of the points in it, for the densest voxels that together hold the fraction
+    ``evidence`` (0-1] of ``points`` (M, 2, m); 1 keeps every voxel.
+
+    A saved map holds every view's returns: a wall seen from many places is a dense band,
+    while a return of a far, noisy reading (range noise grows with the range) lands alone in
+    a voxel of its own. Voxels are many more than walls there, so one point per voxel would
+    let the noise outnumber the walls; weighted by how many returns fell in them, the noise
+    is the light tail that is left out."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not len(pts):
+        return pts.copy()
+    k = np.floor(pts / voxel).astype(np.int64)
+    k -= k.min(axis=0)
+    key = k[:, 0] * (int(k[:, 1].max()) + 1) + k[:, 1]
+    _, inv, count = np.unique(key, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    centres = np.column_stack([np.bincount(inv, pts[:, 0]), np.bincount(inv, pts[:, 1])]) / count[:, None]
+    order = np.argsort(-count, kind="stable")
+    held = np.cumsum(count[order]) / len(pts)
+    keep = order[: int(np.searchsorted(held, min(float(evidence), 1.0) - 1e-12)) + 1]
+    return np.ascontiguousarray(centres[np.sort(keep)])
 
 
 def _map_points(d) -> np.ndarray:
@@ -82,6 +107,9 @@ class Localizer(ContinuedMapper):
         match needs to be taken.
     gather : s of revolutions gathered (placed by the prediction) into the scan the global
         search matches.
+    evidence : the fraction (0-1] of the saved returns the map tracked against keeps: the
+        densest voxels (side ``icp.voxel`` m) that hold it, one mean point each
+        (:func:`supported_points`); the rest is mostly range noise of far readings.
     """
 
     def __init__(
@@ -92,21 +120,27 @@ class Localizer(ContinuedMapper):
         config: Optional[MapperConfig] = None,
         min_score: float = 0.6,
         gather: float = 1.5,
+        evidence: float = 0.7,
     ):
         p, _, d, config = open_session(session, config)
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, enabled=False))
-        points = _map_points(d)
+        saved = _map_points(d)
+        points = supported_points(saved, config.icp.voxel, evidence)
         if not len(points):
             raise ValueError(f"{p}: the session holds no map points to localise in")
         super().__init__(config, start=(0.0, 0.0, 0.0) if start is None else start)
         self.located = start is not None
         self.min_score = float(min_score)
         self.local_map = _FixedMap(config.icp, points)
-        saved = self._new_grid()
+        grid = self._new_grid()
         for pose, pts in zip(d["view_poses"], _unragged(d, "view_points")):
-            saved.insert(pose, pts)
-        self.grid = _ReadOnlyGrid(saved)
-        self._global = CorrelativeMatcher(points, resolution=max(config.grid.resolution, 0.05))
+            grid.insert(pose, pts)
+        self.grid = _ReadOnlyGrid(grid)
+        # every saved return, noise included, for the global search: its field is as wide as
+        # the scattered returns a scan from anywhere in the map brings
+        self._global = CorrelativeMatcher(
+            _core.voxel_downsample(saved, config.icp.voxel), resolution=max(config.grid.resolution, 0.05)
+        )
         lo, hi = points.min(axis=0), points.max(axis=0)
         self._centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
         self._half = float(max(hi - lo)) / 2 + 0.5
