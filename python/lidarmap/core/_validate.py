@@ -171,7 +171,7 @@ def as_covariance(value: Any, name: str, n: int = 3, *, semidefinite: bool = Fal
         )
     if not np.isfinite(arr).all():
         raise ArgumentError(f"{name} must be finite (no NaN or inf)")
-    if not np.allclose(arr, arr.T, rtol=1e-9, atol=0.0):
+    if not (np.abs(arr - arr.T) <= 1e-9 * np.abs(arr.T)).all():  # np.allclose(rtol 1e-9, atol 0), 5x faster
         raise ArgumentError(f"{name} must be symmetric")
     ev = np.linalg.eigvalsh(arr)
     if semidefinite and ev.min() < 0.0:

@@ -14,6 +14,7 @@ matched over the whole map, every heading, with the branch-and-bound correlative
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Optional, Union
 
@@ -25,9 +26,14 @@ from ..core.correlative import CorrelativeMatcher
 from ..core.icp import IcpMatcher
 from ..core.se2 import pose_to_matrix
 from .matching import LocalMap
+from .motion import odometry_sigmas
 from .session import ContinuedMapper, _unragged, open_session
 
-__all__ = ["Localizer"]
+__all__ = ["Localizer", "supported_points"]
+
+_ZERO = np.zeros(3)
+FINE_RESOLUTION = 0.05  # m, the finest cells of the global search's field (or the grid's, if coarser)
+COARSE_FACTOR = 2  # the global search's first pass: cells this many times the fine ones
 
 
 class _FixedMap(LocalMap):
@@ -138,9 +144,9 @@ class Localizer(ContinuedMapper):
         self.grid = _ReadOnlyGrid(grid)
         # every saved return, noise included, for the global search: its field is as wide as
         # the scattered returns a scan from anywhere in the map brings
-        self._global = CorrelativeMatcher(
-            _core.voxel_downsample(saved, config.icp.voxel), resolution=max(config.grid.resolution, 0.05)
-        )
+        every = _core.voxel_downsample(saved, config.icp.voxel)
+        self._fine = CorrelativeMatcher(every, resolution=max(config.grid.resolution, FINE_RESOLUTION))
+        self._coarse = CorrelativeMatcher(every, resolution=COARSE_FACTOR * self._fine.resolution)
         lo, hi = points.min(axis=0), points.max(axis=0)
         self._centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
         self._half = float(max(hi - lo)) / 2 + 0.5
@@ -148,6 +154,79 @@ class Localizer(ContinuedMapper):
         self.gather = float(gather)
         self._seen: list = []
         self._seen_since: Optional[float] = None
+        self._motion = np.zeros(3)  # the revolution's odometry so far, in its first frame
+        self._motion_var = np.zeros((3, 3))  # its covariance there (m^2, rad^2)
+        self._motion_steps = 0
+
+    # ------------------------------------------------------------------ prediction
+    # The wheel odometry's steps (one per encoder interval, several per revolution) are
+    # composed into one increment per revolution and the filter predicts once, before the
+    # scan is matched: the variances of the steps add up along the path (see
+    # lidarmap.mapping.motion.odometry_sigmas), and nothing reads the filter in between. The
+    # per-step prediction was most of the tracking's time.
+    def _predict(self, v: float, w: float, dt: float) -> None:
+        rates = self.config.ekf.odometry_noise
+        if rates is None:
+            return super()._predict(v, w, dt)
+        raw_v, raw_w = v, w
+        if self.calibration is not None:
+            self.calibration.add_odometry(_core.unicycle_motion(_ZERO, v, w, dt))
+            v, w = self.calibration.correct(v, w)
+        delta = _core.unicycle_motion(_ZERO, v, w, dt)
+        st, _, sr = odometry_sigmas(delta, rates, self.config.robot.track)
+        # the step composed onto the revolution's motion, and its variance (along its heading,
+        # and of the turn) added in the revolution's first frame
+        m = self._motion
+        c, n = math.cos(m[2]), math.sin(m[2])
+        m[0] += c * delta[0] - n * delta[1]
+        m[1] += n * delta[0] + c * delta[1]
+        a = m[2] + 0.5 * delta[2]
+        m[2] += delta[2]
+        c, n = math.cos(a), math.sin(a)
+        V, vt = self._motion_var, st * st
+        V[0, 0] += c * c * vt
+        V[0, 1] += c * n * vt
+        V[1, 0] += c * n * vt
+        V[1, 1] += n * n * vt
+        V[2, 2] += sr * sr
+        self._motion_steps += 1
+        self._wheel_odometry = True
+        self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, raw_v, raw_w, dt))
+
+    def _flush_motion(self) -> None:
+        """The filter's prediction with the odometry composed since the last one."""
+        if not self._motion_steps:
+            return
+        th = float(self.ekf.x[2])
+        self.ekf.predict_odometry(self._motion, 0.0)  # the odometry noise only, as Mapper._predict
+        c, n = np.cos(th), np.sin(th)
+        G = np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]])
+        P = self.ekf.P + G @ self._motion_var @ G.T
+        self.ekf.reset(self.ekf.x, 0.5 * (P + P.T))
+        self.stats.predictions += self._motion_steps
+        self._motion, self._motion_var, self._motion_steps = np.zeros(3), np.zeros((3, 3)), 0
+
+    def _process(self, pts: np.ndarray, times: np.ndarray, t: float) -> bool:
+        self._flush_motion()
+        return super()._process(pts, times, t)
+
+    def finish(self) -> int:
+        n = super().finish()
+        self._flush_motion()
+        return n
+
+    def _global_match(self, seen: np.ndarray):
+        """The gathered scan ``seen`` (sensor frame, m) over the whole map and every heading:
+        first on the coarse field (cells ``COARSE_FACTOR`` times the fine ones, the scan one
+        point per coarse cell), then on the fine field within two coarse cells and two
+        coarse heading steps of the coarse pose; found when the fine score reaches
+        ``min_score``."""
+        coarse = _core.voxel_downsample(seen, self._coarse.resolution)
+        c = self._coarse.match(coarse, self._centre, self._half, np.pi)
+        fine = _core.voxel_downsample(seen, self.config.icp.voxel)
+        return self._fine.match(
+            fine, c.pose, 2.0 * self._coarse.resolution, 2.0 * c.angular_step, min_score=self.min_score
+        )
 
     def _scan_to_map(self, pts: np.ndarray, t: float) -> bool:
         if not self.located:
@@ -160,11 +239,9 @@ class Localizer(ContinuedMapper):
             if t - self._seen_since < self.gather or sum(len(p) for p in self._seen) < self.config.scan.min_points:
                 return False
             here = np.linalg.inv(pose_to_matrix(self.ekf.x))
-            scan = _core.voxel_downsample(
-                _core.transform_points(here, np.ascontiguousarray(np.concatenate(self._seen))), self.config.icp.voxel
-            )
+            seen = _core.transform_points(here, np.ascontiguousarray(np.concatenate(self._seen)))
             self.global_searches += 1
-            r = self._global.match(scan, self._centre, self._half, np.pi, min_score=self.min_score)
+            r = self._global_match(seen)
             if not r.found:
                 self._seen, self._seen_since = [], None
                 return False
