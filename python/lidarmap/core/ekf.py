@@ -183,6 +183,12 @@ class EKF:
         """Set the state and its covariance."""
         self._f.set_state(as_pose(x, "x"), as_covariance(P, "P"))
 
+    def _reset(self, x: np.ndarray, P: np.ndarray) -> None:
+        """:meth:`reset` for callers whose x (3,) and P (3, 3) are float64 arrays known to be
+        a finite pose and a symmetric positive definite covariance (the localiser's
+        prediction, once per revolution): unchecked."""
+        self._f.set_state(x, P)
+
     def __repr__(self) -> str:
         x = self.x
         return f"EKF(x=({x[0]:.4f} m, {x[1]:.4f} m, {x[2]:.4f} rad))"

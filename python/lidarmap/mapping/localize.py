@@ -24,7 +24,7 @@ from .. import _core
 from ..config import MapperConfig
 from ..core.correlative import CorrelativeMatcher
 from ..core.icp import IcpMatcher
-from ..core.se2 import pose_to_matrix
+from ..core.se2 import _compose, pose_to_matrix
 from .matching import LocalMap
 from .motion import odometry_sigmas
 from .session import ContinuedMapper, _unragged, open_session
@@ -155,6 +155,7 @@ class Localizer(ContinuedMapper):
         self._seen: list = []
         self._seen_since: Optional[float] = None
         self._motion = np.zeros(3)  # the revolution's odometry so far, in its first frame
+        self._raw_motion = np.zeros(3)  # the same without the calibration (dead reckoning)
         self._motion_var = np.zeros((3, 3))  # its covariance there (m^2, rad^2)
         self._motion_steps = 0
 
@@ -168,11 +169,10 @@ class Localizer(ContinuedMapper):
         rates = self.config.ekf.odometry_noise
         if rates is None:
             return super()._predict(v, w, dt)
-        raw_v, raw_w = v, w
+        raw = delta = _core.unicycle_motion(_ZERO, v, w, dt)
         if self.calibration is not None:
-            self.calibration.add_odometry(_core.unicycle_motion(_ZERO, v, w, dt))
-            v, w = self.calibration.correct(v, w)
-        delta = _core.unicycle_motion(_ZERO, v, w, dt)
+            self.calibration.add_odometry(raw)
+            delta = _core.unicycle_motion(_ZERO, *self.calibration.correct(v, w), dt)
         st, _, sr = odometry_sigmas(delta, rates, self.config.robot.track)
         # the step composed onto the revolution's motion, and its variance (along its heading,
         # and of the turn) added in the revolution's first frame
@@ -191,7 +191,11 @@ class Localizer(ContinuedMapper):
         V[2, 2] += sr * sr
         self._motion_steps += 1
         self._wheel_odometry = True
-        self._dead_reckoning = np.asarray(_core.unicycle_motion(self._dead_reckoning, raw_v, raw_w, dt))
+        r = self._raw_motion
+        c, n = math.cos(r[2]), math.sin(r[2])
+        r[0] += c * raw[0] - n * raw[1]
+        r[1] += n * raw[0] + c * raw[1]
+        r[2] += raw[2]
 
     def _flush_motion(self) -> None:
         """The filter's prediction with the odometry composed since the last one."""
@@ -202,9 +206,11 @@ class Localizer(ContinuedMapper):
         c, n = np.cos(th), np.sin(th)
         G = np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]])
         P = self.ekf.P + G @ self._motion_var @ G.T
-        self.ekf.reset(self.ekf.x, 0.5 * (P + P.T))
+        self.ekf._reset(self.ekf.x, 0.5 * (P + P.T))  # P plus a sum of PSD terms: symmetric, PD
         self.stats.predictions += self._motion_steps
-        self._motion, self._motion_var, self._motion_steps = np.zeros(3), np.zeros((3, 3)), 0
+        self._dead_reckoning = _compose(self._dead_reckoning, self._raw_motion)
+        self._motion, self._raw_motion, self._motion_var = np.zeros(3), np.zeros(3), np.zeros((3, 3))
+        self._motion_steps = 0
 
     def _process(self, pts: np.ndarray, times: np.ndarray, t: float) -> bool:
         self._flush_motion()
