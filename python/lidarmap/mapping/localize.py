@@ -156,7 +156,7 @@ class Localizer(ContinuedMapper):
         self._seen_since: Optional[float] = None
         self._motion = np.zeros(3)  # the revolution's odometry so far, in its first frame
         self._raw_motion = np.zeros(3)  # the same without the calibration (dead reckoning)
-        self._motion_var = np.zeros((3, 3))  # its covariance there (m^2, rad^2)
+        self._motion_var = np.zeros((3, 3))  # its covariance there, upper half (m^2, rad^2)
         self._motion_steps = 0
 
     # ------------------------------------------------------------------ prediction
@@ -174,19 +174,25 @@ class Localizer(ContinuedMapper):
             self.calibration.add_odometry(raw)
             delta = _core.unicycle_motion(_ZERO, *self.calibration.correct(v, w), dt)
         st, _, sr = odometry_sigmas(delta, rates, self.config.robot.track)
-        # the step composed onto the revolution's motion, and its variance (along its heading,
-        # and of the turn) added in the revolution's first frame
+        # the step composed onto the revolution's motion m; the motion's covariance V (in the
+        # revolution's first frame) carried through the step's Jacobian F = [[1, 0, -dy],
+        # [0, 1, dx], [0, 0, 1]] as the filter's prediction would, plus the step's noise
+        # (along its heading, and of the turn) in the frame after it, as Mapper._predict adds it
         m = self._motion
         c, n = math.cos(m[2]), math.sin(m[2])
-        m[0] += c * delta[0] - n * delta[1]
-        m[1] += n * delta[0] + c * delta[1]
-        a = m[2] + 0.5 * delta[2]
+        dx, dy = c * delta[0] - n * delta[1], n * delta[0] + c * delta[1]
+        m[0] += dx
+        m[1] += dy
         m[2] += delta[2]
-        c, n = math.cos(a), math.sin(a)
-        V, vt = self._motion_var, st * st
+        V, a, b = self._motion_var, -dy, dx
+        V[0, 0] += 2.0 * a * V[0, 2] + a * a * V[2, 2]
+        V[0, 1] += a * V[1, 2] + b * V[0, 2] + a * b * V[2, 2]
+        V[1, 1] += 2.0 * b * V[1, 2] + b * b * V[2, 2]
+        V[0, 2] += a * V[2, 2]
+        V[1, 2] += b * V[2, 2]
+        c, n, vt = math.cos(m[2]), math.sin(m[2]), st * st
         V[0, 0] += c * c * vt
         V[0, 1] += c * n * vt
-        V[1, 0] += c * n * vt
         V[1, 1] += n * n * vt
         V[2, 2] += sr * sr
         self._motion_steps += 1
@@ -205,7 +211,8 @@ class Localizer(ContinuedMapper):
         self.ekf.predict_odometry(self._motion, 0.0)  # the odometry noise only, as Mapper._predict
         c, n = np.cos(th), np.sin(th)
         G = np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]])
-        P = self.ekf.P + G @ self._motion_var @ G.T
+        V = np.triu(self._motion_var) + np.triu(self._motion_var, 1).T  # only the upper half is kept
+        P = self.ekf.P + G @ V @ G.T
         self.ekf._reset(self.ekf.x, 0.5 * (P + P.T))  # P plus a sum of PSD terms: symmetric, PD
         self.stats.predictions += self._motion_steps
         self._dead_reckoning = _compose(self._dead_reckoning, self._raw_motion)
