@@ -12,8 +12,8 @@ closure. The truth of the second run is put into the map's frame by the SE(2) mo
 best fits the saved (loop-closed) keyframe positions to the first run's true positions at the
 same times (``lidarmap.accuracy.metrics.align_se2``): the frame the map was drawn in as well
 as one rigid motion can say. What is left -- the map's own local error -- is reported per
-join as ``map`` (the mean distance of the saved map's points within 3 m of the join to the
-world's true walls, after that alignment).
+join as ``map cm``: how far the map the localiser tracks against is off where the robot is
+at 3 s (its points within 6 m aligned by ICP to the world's true walls; see map_offset).
 
 For each join: whether it was found and when (s of data after the join), the position (cm)
 and heading (deg) error at 3 s and the worst over the rest of the window, and then a
@@ -39,7 +39,8 @@ import numpy as np
 
 from lidarmap.accuracy.metrics import align_se2, lookup_poses
 from lidarmap.core.se2 import compose, inverse, wrap_angle
-from lidarmap.mapping.localize import Localizer, _map_points
+from lidarmap.core.icp import IcpMatcher
+from lidarmap.mapping.localize import Localizer
 from lidarmap.mapping.pipeline import feed_recording, run_scenario
 from lidarmap.mapping.session import SESSION_FILE, open_session, save_session
 from lidarmap.sim import load_scenario
@@ -94,6 +95,32 @@ def map_to_world(session: Path) -> np.ndarray:
     return align_se2(est[:, :2], true[ok, :2])
 
 
+def wall_points(world, step: float = 0.005) -> np.ndarray:
+    """The world's true walls sampled every ``step`` m, (N, 2)."""
+    out = []
+    for x0, y0, x1, y1 in world.segments:
+        s = np.linspace(0.0, 1.0, max(int(math.hypot(x1 - x0, y1 - y0) / step), 1) + 1)
+        out.append(np.column_stack([x0 + s * (x1 - x0), y0 + s * (y1 - y0)]))
+    return np.concatenate(out)
+
+
+def map_offset(points: np.ndarray, map_to_world: np.ndarray, walls: IcpMatcher, pose) -> float:
+    """How far (m) the map the localiser tracks against is off at ``pose`` (map frame): the
+    map's points within the LiDAR's reach (6 m), put in the world's frame, aligned to the
+    true walls by ICP; the distance that alignment moves the robot's position. A localiser
+    that fits this map perfectly is off by about this much."""
+    near = points[np.hypot(*(points - np.asarray(pose)[:2]).T) < 6.0]
+    if len(near) < 10:
+        return math.nan
+    world = np.asarray([compose(map_to_world, (x, y, 0.0))[:2] for x, y in near])
+    r = walls.align(
+        world, max_distance=0.1, max_iterations=50, method="point_to_line", kernel="cauchy", kernel_scale=0.03
+    )
+    p = compose(map_to_world, pose)
+    q = compose(r.pose, p)
+    return float(math.hypot(q[0] - p[0], q[1] - p[1]))
+
+
 def run(args) -> int:
     sc = load_scenario(SCENARIO)
     if args.map is None:
@@ -107,9 +134,7 @@ def run(args) -> int:
             build_map(session)
     A = map_to_world(session)
     W2M = inverse(A)
-    _, _, d, _ = open_session(session)
-    map_world = np.asarray([compose(A, (x, y, 0.0))[:2] for x, y in _map_points(d)])
-    wall_err = sc.world.distance_to_obstacles(map_world)
+    walls = IcpMatcher(wall_points(sc.world))
 
     second = sc.run(seed=1)
     truth = second.truth.trajectory
@@ -130,8 +155,6 @@ def run(args) -> int:
         err = np.hypot(est[:, 1] - true[:, 0], est[:, 2] - true[:, 1])
         herr = np.abs(wrap_angle(est[:, 3] - true[:, 2]))
         after = ok & (est[:, 0] >= t0 + AT)
-        here = true[np.flatnonzero(ok)[0], :2] if ok.any() else np.zeros(2)
-        near = np.hypot(*(_map_points(d) - here).T) < 3.0
         row = {
             "join": j,
             "t0": t0 - t_first,
@@ -142,7 +165,7 @@ def run(args) -> int:
             "h3": float(herr[after][0]) if after.any() else math.inf,
             "emax": float(err[after].max()) if after.any() else math.inf,
             "hmax": float(herr[after].max()) if after.any() else math.inf,
-            "map": float(wall_err[near].mean()) if near.any() else math.nan,
+            "map": map_offset(loc.local_map.points, A, walls, true[after][0]) if after.any() else math.nan,
         }
         # converged: the first time from which every later pose is within the tolerances
         bad = ok & ((err > POS_TOL) | (herr > ANG_TOL) | ~np.isfinite(err))
