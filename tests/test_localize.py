@@ -99,3 +99,10 @@ def test_the_global_search_puts_the_maps_own_scans_where_they_were(office):
         assert r.found
         assert math.hypot(*(r.pose[:2] - poses[k][:2])) <= 0.05
         assert abs(wrap_angle(r.pose[2] - poses[k][2])) <= math.radians(1.0)
+
+
+def test_evidence_must_be_a_fraction(office):
+    path, _, _ = office
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match="evidence"):
+            Localizer(path, evidence=bad)

@@ -1,12 +1,16 @@
 """Localisation only, in a saved map: the mapper's tracking without its map updates.
 
 :class:`Localizer` loads a session (:mod:`lidarmap.mapping.session`): every keyframe's scan
-and views, placed in the map frame, become one fixed local map that ICP tracks against;
-nothing is added to it and the occupancy grid is not updated. From a known start it tracks
-at once; from none (``start=None``) it first relocalises globally: each revolution is
-matched over the whole map, every heading, with the branch-and-bound correlative matcher
-(:class:`lidarmap.core.correlative.CorrelativeMatcher`), until a match scores at least
-``min_score``; then the filter restarts there and tracking goes on. Feed it as a mapper
+and views, placed in the map frame, become one fixed local map that ICP tracks against --
+the densest voxels that hold ``evidence`` of the saved returns, one mean point each
+(:func:`supported_points`); nothing is added to it and the occupancy grid is not updated.
+From a known start it tracks at once; from none (``start=None``) it first relocalises
+globally: ``gather`` s of revolutions, placed by the prediction, are matched over the whole
+map and every heading with the branch-and-bound correlative matcher
+(:class:`lidarmap.core.correlative.CorrelativeMatcher`), coarse to fine (cells of
+``COARSE_FACTOR`` x 5 cm, then 5 cm around the best), until a match scores at least
+``min_score``; then the filter restarts there and tracking goes on. The filter predicts
+once a revolution with the wheel odometry's steps composed. Feed it as a mapper
 (:meth:`feed`, :meth:`add_scan`); :attr:`located` says whether it has found itself and
 :attr:`corrected` is the trajectory in the map's frame.
 """
@@ -109,8 +113,8 @@ class Localizer(ContinuedMapper):
     start : the robot's pose in the map (x m, y m, theta rad), or None: unknown, found by
         the global search.
     config : the session's configuration by default (loop closure is always off here).
-    min_score : the correlative score (mean likelihood of the scan's points, 0-1) a global
-        match needs to be taken.
+    min_score : the correlative score (mean likelihood of the scan's points, 0-1, on the 5 cm
+        field of the fine pass) a global match needs to be taken.
     gather : s of revolutions gathered (placed by the prediction) into the scan the global
         search matches.
     evidence : the fraction (0-1] of the saved returns the map tracked against keeps: the
@@ -128,6 +132,8 @@ class Localizer(ContinuedMapper):
         gather: float = 1.5,
         evidence: float = 0.7,
     ):
+        if not 0.0 < float(evidence) <= 1.0:
+            raise ValueError(f"evidence must be a fraction in (0, 1], got {evidence!r}")
         p, _, d, config = open_session(session, config)
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, enabled=False))
         saved = _map_points(d)
