@@ -172,7 +172,7 @@ def run(args) -> int:
         located_rows = np.flatnonzero(ok & (est[:, 0] >= (loc.t_located or math.inf)))
         if loc.located and len(located_rows):
             last_bad = np.flatnonzero(bad)
-            k = last_bad[-1] + 1 if len(last_bad) else located_rows[0]
+            k = max(last_bad[-1] + 1, located_rows[0]) if len(last_bad) else located_rows[0]
             row["t_conv"] = float(est[k, 0] - t0) if k < len(est) else None
         else:
             row["t_conv"] = None

@@ -106,3 +106,34 @@ def test_evidence_must_be_a_fraction(office):
     for bad in (0.0, -0.5, 1.5):
         with pytest.raises(ValueError, match="evidence"):
             Localizer(path, evidence=bad)
+
+
+@pytest.mark.parametrize("verify", [0, 4])
+def test_a_wrong_global_match_is_dropped_by_the_revolutions_after_it(office, verify):
+    import dataclasses
+
+    path, world_to_map, second = office
+    t0 = second.start_time + 22.0
+    loc = Localizer(path, verify=verify)
+    real = loc._global_match
+    calls = []
+
+    def first_one_wrong(seen):
+        r = real(seen)
+        calls.append(r)
+        if len(calls) == 1:  # a place 1.5 m and 0.5 rad off, as a look-alike would give
+            return dataclasses.replace(r, pose=r.pose + np.array([1.5, 0.0, 0.5]))
+        return r
+
+    loc._global_match = first_one_wrong
+    feed_recording(loc, second.between(t0, t0 + 6.0))
+    t, x, y, th = loc.corrected[-1]
+    true, _ = lookup_poses(second.truth.trajectory, [t], max_dt=0.2, interpolate=True)
+    true = compose(world_to_map, true[0])
+    err = math.hypot(x - true[0], y - true[1])
+    assert loc.located
+    if verify:
+        assert loc.rejected_matches == 1 and loc.global_searches == 2
+        assert err <= 0.05, f"{100 * err:.1f} cm from the truth"
+    else:  # taken at once, the wrong match stays
+        assert loc.global_searches == 1 and err > 0.5

@@ -120,6 +120,11 @@ class Localizer(ContinuedMapper):
     evidence : the fraction (0-1] of the saved returns the map tracked against keeps: the
         densest voxels (side ``icp.voxel`` m) that hold it, one mean point each
         (:func:`supported_points`); the rest is mostly range noise of far readings.
+    verify : revolutions (at 8 Hz, 0.5 s) tracked from a global match before it is taken:
+        all but one must align acceptably against the map (ICP, as in tracking), or the
+        match is dropped (counted in ``rejected_matches``) and the search goes on; 0 takes
+        a match at once. A place that only looks like the robot's from one gathered scan
+        does not keep explaining the revolutions that follow.
     """
 
     def __init__(
@@ -131,7 +136,10 @@ class Localizer(ContinuedMapper):
         min_score: float = 0.6,
         gather: float = 1.5,
         evidence: float = 0.7,
+        verify: int = 4,
     ):
+        if isinstance(verify, bool) or not isinstance(verify, int) or verify < 0:
+            raise ValueError(f"verify must be a whole number of revolutions >= 0, got {verify!r}")
         if not 0.0 < float(evidence) <= 1.0:
             raise ValueError(f"evidence must be a fraction in (0, 1], got {evidence!r}")
         p, _, d, config = open_session(session, config)
@@ -157,6 +165,9 @@ class Localizer(ContinuedMapper):
         self._centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
         self._half = float(max(hi - lo)) / 2 + 0.5
         self.global_searches = 0
+        self.verify = int(verify)
+        self.rejected_matches = 0  # global matches the revolutions after them did not confirm
+        self._trial: Optional[list] = None
         self.gather = float(gather)
         self._seen: list = []
         self._seen_since: Optional[float] = None
@@ -248,6 +259,17 @@ class Localizer(ContinuedMapper):
         )
 
     def _scan_to_map(self, pts: np.ndarray, t: float) -> bool:
+        if not self.located and self._trial is not None:
+            # a global match on trial: tracked from there, it must explain the next revolutions
+            trusted = super()._scan_to_map(pts, t)
+            self._trial[0] += 1
+            self._trial[1] += int(trusted)
+            if self._trial[0] >= self.verify:
+                self.located = self._trial[1] >= self.verify - 1
+                if not self.located:
+                    self.rejected_matches += 1
+                self._trial, self._seen, self._seen_since = None, [], None
+            return trusted
         if not self.located:
             # the revolutions so far, placed by the prediction (odometry, gyro) in the frame the
             # filter started in, and searched as one scan from the current pose: a wider view
@@ -270,5 +292,8 @@ class Localizer(ContinuedMapper):
             self.start = np.array([self.start[0], self.start[1], r.pose[2]])
             yaw = self.motion.gyro_yaw_at(t)
             self._yaw0 = yaw if yaw is not None else self._yaw0
+            if self.verify > 0:
+                self._trial = [0, 0]  # revolutions tracked from the match, of them aligned
+                return self._scan_to_map(pts, t)
             self.located = True
         return super()._scan_to_map(pts, t)
