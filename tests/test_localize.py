@@ -126,7 +126,8 @@ def test_a_wrong_global_match_is_dropped_by_the_revolutions_after_it(office, ver
         return r
 
     loc._global_match = first_one_wrong
-    feed_recording(loc, second.between(t0, t0 + 6.0))
+    # two gathers and two trials with the check; one gather and a little tracking without
+    feed_recording(loc, second.between(t0, t0 + (5.0 if verify else 3.0)))
     t, x, y, th = loc.corrected[-1]
     true, _ = lookup_poses(second.truth.trajectory, [t], max_dt=0.2, interpolate=True)
     true = compose(world_to_map, true[0])
