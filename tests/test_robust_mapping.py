@@ -313,25 +313,3 @@ def test_motion_reach_is_the_speeds_seen_times_the_time_since_the_last_accepted_
     assert lin == pytest.approx(1.5 * 0.4 * 2.0) and ang == pytest.approx(1.5 * 0.2 * 2.0)
     r.accepted(10.5, (100.0, 0.0, 2.0))  # one wrong leap is not a speed: the 90th percentile
     assert r.window(10.5 + 2.0) == pytest.approx((lin, ang))
-
-
-def test_the_rmse_gate_follows_the_residuals_of_the_accepted_alignments():
-    """A sharp sensor keeps the configured 5 cm gate; one whose right alignments leave 4.4 cm
-    residuals (the Acapulco log) gets half again their median; never beyond 0.7 of the
-    correspondence gate, where the RMSE says nothing."""
-    from types import SimpleNamespace
-
-    from lidarmap.config import IcpConfig
-
-    def gate(rmse, n=20, **kw):
-        m = ScanMatcher(IcpConfig(**kw))
-        for _ in range(n):
-            m.accepted(SimpleNamespace(rmse=rmse))
-        return m.max_rmse
-
-    assert gate(0.044, n=ScanMatcher.RMSE_MIN_SEEN - 1) == 0.05  # too few seen yet
-    assert gate(0.02) == 0.05
-    assert gate(0.044) == pytest.approx(0.066)
-    assert gate(0.09) == pytest.approx(0.07)
-    assert gate(0.044, adaptive_rmse=False) == 0.05
-    assert gate(0.044, max_rmse=float("inf")) == float("inf")

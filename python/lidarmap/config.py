@@ -77,9 +77,6 @@ class IcpConfig:
     method, max_distance (m), max_iterations, tolerance, kernel, kernel_scale (m):
         as :func:`lidarmap.icp`.
     min_fitness, max_rmse (m) : an alignment worse than these is not given to the filter.
-    adaptive_rmse : the RMSE gate follows the sensor: half again the median RMSE of the
-        last 100 accepted alignments from the prediction, never below ``max_rmse`` nor above
-        0.7 ``max_distance`` (:attr:`lidarmap.mapping.matching.ScanMatcher.max_rmse`).
     max_shift (m), max_turn (rad) : nor is one (scan to map) that moved the scan farther than
         this from where the alignment started: it slid along a direction the geometry
         leaves free.
@@ -109,7 +106,6 @@ class IcpConfig:
     kernel_scale: float = 0.03
     min_fitness: float = 0.5
     max_rmse: float = 0.05
-    adaptive_rmse: bool = True
     max_shift: float = 0.2
     max_turn: float = 0.2
     keyframe_distance: float = 0.5
@@ -350,7 +346,6 @@ class MapperConfig:
                     kernel="none",
                     min_fitness=0.0,
                     max_rmse=float("inf"),
-                    adaptive_rmse=False,
                     recover=False,
                 ),
                 ekf=EkfConfig(

@@ -397,7 +397,6 @@ class Mapper:
             if self._trust(m.result.iterations, m.ok):
                 gate = self._wheel_odometry and self._failures < LOST_AFTER
                 if not m.recovered:
-                    self.matcher.accepted(m.result)
                     self._calibration_alignment = (_pose_of(m.result.matrix), self.policy.observation_noise(m.result))
                 self.stats.relocalisations += self.policy.apply(m.result, t, recovered=m.recovered, gate=gate)
                 self.stats.gyro_updates = self.policy.gyro_updates

@@ -158,32 +158,8 @@ class Match:
 class ScanMatcher:
     """ICP against a :class:`LocalMap` with recovery (see the module docstring)."""
 
-    #: accepted alignments whose RMSE sets the gate (:attr:`max_rmse`), and the fewest that do
-    RMSE_HISTORY, RMSE_MIN_SEEN = 100, 10
-
     def __init__(self, cfg: IcpConfig):
         self.cfg = cfg
-        self._rmses: Deque[float] = deque(maxlen=self.RMSE_HISTORY)
-
-    @property
-    def max_rmse(self) -> float:
-        """The RMSE gate (m). The configured ``max_rmse`` suits a sharp sensor; a noisier
-        one leaves larger residuals at the right pose, and a fixed gate would refuse a
-        quarter of its right alignments (the Acapulco log: median RMSE 4.4 cm against a
-        5 cm gate). With ``adaptive_rmse`` the gate is half again the median RMSE of the
-        last ``RMSE_HISTORY`` accepted alignments from the prediction (:meth:`accepted`),
-        never below ``max_rmse`` and never above 0.7 ``max_distance``, near the RMSE of
-        residuals spread evenly over the correspondence gate, which says nothing."""
-        i = self.cfg
-        if not i.adaptive_rmse or len(self._rmses) < self.RMSE_MIN_SEEN:
-            return i.max_rmse
-        return max(i.max_rmse, min(1.5 * float(np.median(self._rmses)), 0.7 * i.max_distance))
-
-    def accepted(self, r: IcpResult) -> None:
-        """An alignment from the prediction that was accepted: its RMSE joins the gate's
-        (:attr:`max_rmse`)."""
-        if math.isfinite(r.rmse):
-            self._rmses.append(float(r.rmse))
 
     def icp(self, source: np.ndarray, matcher: IcpMatcher, init) -> IcpResult:
         """ICP with the configured method, gate, kernel and iterations."""
@@ -208,7 +184,7 @@ class ScanMatcher:
             return "no overlap"
         if r.fitness < i.min_fitness:
             return "low fitness"
-        if not r.rmse <= self.max_rmse:
+        if not r.rmse <= i.max_rmse:
             return "high rmse"
         if start is not None:
             d = _between(start, _pose_of(r.matrix))
