@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -287,6 +288,13 @@ def cmd_replay(args) -> int:
         print(
             f"loop closure: {len(lr.closures)} closures in {lr.rounds} round(s), {run.info.get('loops_s', 0.0):.2f} s of the total"
         )
+        g = lr.gates
+        if g is not None:
+            measured = f"from {g.references} of the log's own matches" if g.references else "as configured"
+            print(
+                f"loop gates ({measured}): fitness >= {g.min_fitness:.2f}, RMSE <= {100 * g.max_rmse:.1f} cm, "
+                f"sigma <= {100 * g.max_position_sigma:.1f} cm and {math.degrees(g.max_heading_sigma):.2f} deg"
+            )
     _finish(run, Path(args.out), Path(args.log).name, t0, args)
     _show(run, not args.no_window, args)
     return 0
