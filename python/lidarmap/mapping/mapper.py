@@ -387,7 +387,7 @@ class Mapper:
                 self._constant_velocity_pose(t),
                 self.ekf.P,
                 lost=self._failures >= LOST_AFTER and self._failures % LOST_AFTER == 0,
-                reach=self.reach.window(t),
+                reach=lambda: self.reach.window(t),  # asked only if the correlative search runs
             )
             self.stats.recovery_attempts += m.attempts
             self.stats.correlative_attempts += m.correlative

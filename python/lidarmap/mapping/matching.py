@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Deque, Optional
+from typing import Callable, Deque, Optional, Tuple
 
 import numpy as np
 
@@ -59,8 +59,8 @@ class MotionReach:
 
     :meth:`accepted` is told each accepted pose; the robot's speed (m/s) and turn rate
     (rad/s) between consecutive accepted poses are kept for the last ``steps`` of them.
-    :meth:`window` gives, for a scan at time t, the fastest of each seen, half again, times
-    the time since the last accepted pose: (m, rad). Before ``min_steps`` steps were seen it
+    :meth:`window` gives, for a scan at time t, the ``QUANTILE``-th percentile of each seen,
+    ``MARGIN`` times, times the time since the last accepted pose: (m, rad). Before ``min_steps`` steps were seen it
     is (0, 0): nothing is known of the robot yet."""
 
     MARGIN = 1.5  # the robot may go half again as fast as it has been seen to
@@ -205,12 +205,13 @@ class ScanMatcher:
         cv: Optional[np.ndarray],
         P: np.ndarray,
         lost: bool,
-        reach: tuple = (0.0, 0.0),
+        reach: Optional[Callable[[], Tuple[float, float]]] = None,
     ) -> Match:
         """Align ``pts`` (sensor frame) to ``local`` from the prediction ``pred`` (covariance
         ``P``), with the constant-velocity pose ``cv`` (or None) as another start; ``lost``
-        lets the correlative search widen; ``reach`` (m, rad) is the least window it
-        searches (:meth:`MotionReach.window`)."""
+        lets the correlative search widen; ``reach()`` gives the least window (m, rad) it
+        searches (:meth:`MotionReach.window`), asked only when the search runs (None: no
+        least window)."""
         i = self.cfg
         best = self.icp(pts, local.matcher, pose_to_matrix(pred))
         out = Match(best, self.judge(best, pred), False)
@@ -242,11 +243,12 @@ class ScanMatcher:
     def _correlative(
         self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray, lost: bool, reach
     ) -> None:
-        """The correlative search over the 3-sigma window of ``P`` or the ``reach`` (m, rad),
+        """The correlative search over the 3-sigma window of ``P`` or ``reach()`` (m, rad),
         whichever is wider (at least 0.25 m and 0.1 rad), doubled while lost and nothing
         acceptable was found."""
         if len(pts) < 3:
             return
+        reach = (0.0, 0.0) if reach is None else reach()
         lin = max(3.0 * math.sqrt(max(float(np.linalg.eigvalsh(P[:2, :2]).max()), 0.0)), 0.25, reach[0])
         ang = max(3.0 * math.sqrt(max(float(P[2, 2]), 0.0)), 0.1, reach[1])
         while not out.ok:
