@@ -33,7 +33,7 @@ from typing import Optional, Tuple, Union
 import numpy as np
 
 from .. import _core
-from ._validate import as_points, as_pose, as_vector, positive
+from ._validate import as_points, as_pose, as_vector, positive, real
 from .defaults import THESIS_GRID  # the C++ GridOptions defaults are the same values
 
 __all__ = ["OccupancyGrid", "bresenham_line"]
@@ -66,15 +66,6 @@ def _max_size(value) -> float:
     v = float(value)
     if not (v > 0.0):
         raise ValueError(f"max_size must be positive (m) or None for no limit, got {value}")
-    return v
-
-
-def _non_negative(value, name: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a number ({unit}), got {type(value).__name__}")
-    v = float(value)
-    if not (0.0 <= v < math.inf):
-        raise ValueError(f"{name} must be >= 0 and finite ({unit}), got {value}")
     return v
 
 
@@ -173,8 +164,8 @@ class OccupancyGrid:
             positive(clamp, "clamp"),
             bool(growable),
             _max_size(max_size),
-            _non_negative(band, "band", "m"),
-            _non_negative(band_per_m, "band_per_m", "m per m of range"),
+            real(band, "band", "m", minimum=0.0),
+            real(band_per_m, "band_per_m", "m per m of range", minimum=0.0),
             bool(hits_win),
         )
 
