@@ -279,8 +279,8 @@ class OccupancyGrid {
   // cells get l_free, those marked as hits of this scan skipped when hits_win.
   void cast_band(Cell sensor, const std::vector<Cell>& ends, const std::vector<char>& hit,
                  const std::vector<std::int64_t>& band);
-  // Cells of the band of a hit at (xr, yr) in the sensor frame (m), its ray from cell
-  // `sensor` to cell `end`.
+  // Cells of the band of a hit at measured range `range` (m), its ray from cell `sensor` to
+  // cell `end`: the steps of the ray within alpha(range) / 2 before `end`.
   std::int64_t band_cells(Cell sensor, Cell end, double range) const;
 
   double resolution_;

@@ -15,7 +15,7 @@ board therefore grows behind its face with the number of readings (2-3 cells of 
 behind a board at 0.4 m after a few seconds), and the centroid of the band lies behind the
 face by about half its depth; its near edge does not move.
 
-A grid with an obstacle band (``OccupancyGrid(band=, band_per_m=)``, the default preset's)
+A grid with an obstacle band (``OccupancyGrid(band=, band_per_m=)``, a setting, off in both presets)
 marks the cells within half the band before each hit occupied as well: its near edge lies that
 many cells in front of the face, and the distance is taken that much further (the band's
 cells at the measured distance, along the ray to the face).
