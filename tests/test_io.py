@@ -229,6 +229,32 @@ def test_corrected_log_raw_odometry_rebuilt_exactly(tmp_path):
     assert plain.reference_poses is None
 
 
+def test_corrected_log_without_raw_odometry_reads_none(tmp_path):
+    """ODOM lines that only repeat the corrected poses (Orebro's) hold no odometry: the
+    rebuilt chain would stand still at every scan while the robot moves, so the reader gives
+    no odometry, says so once and records why -- it never hands on a still or copied chain."""
+    rng = np.random.default_rng(5)
+    corrected = chain([0.0, 0.0, 0.0], np.column_stack([rng.uniform(0.5, 1.5, 20), np.zeros(20), rng.normal(0, 0.3, 20)]))
+    lines = ["PARAM robot_frontlaser_offset 0.0 nohost 0", "ODOM 0 0 0 0 0 0 0 pippo 0"]
+    for pose in corrected:
+        pv = f"{pose[0]:.6f} {pose[1]:.6f} {pose[2]:.6f}"
+        lines += [f"FLASER 4 1.5 1.5 1.5 1.5 {pv} {pv} 0 pippo 0", f"ODOM {pv} 0 0 0 0 pippo 0", "NEFF 60"]
+    path = tmp_path / "still-corrected.log"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.warns(UserWarning, match=r"still-corrected\.log: no raw odometry .*20 of 20 steps stand still"):
+        log = read_carmen(path)
+    assert log.odometry is None and log.metadata["corrected_log"]
+    assert log.metadata["odometry"].startswith("none: the ODOM lines repeat the corrected poses (20 of 20")
+    np.testing.assert_allclose(log.reference_poses, corrected, atol=1e-6)
+    # odometry that stands still at a few scans (6 of 20) while the corrected pose moves is kept
+    steps = np.tile([0.05, 0.0, 0.01], (60, 1))
+    steps[:18] = 0.0
+    path.write_text(_corrected_log_text(chain([0.0, 0.0, 0.0], steps), corrected))
+    log = read_carmen(path)
+    assert log.odometry is not None and "odometry" not in log.metadata
+    np.testing.assert_allclose(between(log.odometry[:6], log.odometry[1:7]), 0.0, atol=1e-9)
+
+
 def test_robotlaser1_line(tmp_path):
     n, m = 5, 2
     ranges = "1.0 2.0 8.0 3.0 0.5"

@@ -44,8 +44,10 @@ after scan k they read pose_k * (raw odometry motion since scan k), and the line
 closes each scan (ipc_timestamp 0) repeats pose_k. ``odometry`` is therefore rebuilt from
 them as a raw chain: o_0 = the last ODOM pose before scan 0 (the corrected pose 0 if there
 is none), o_{k+1} = o_k * inv(pose_k) * (last ODOM pose before scan k+1); the
-``odometry_stream`` keeps the ODOM lines as written. In other logs ``odometry`` is the
-FLASER odom triplet and ``reference_poses`` is None.
+``odometry_stream`` keeps the ODOM lines as written. A corrected log whose ODOM lines hold no
+raw motion (they repeat the corrected poses, so the chain stands still at most scans while
+the robot moves) gets ``odometry`` None, a warning and ``metadata["odometry"]`` saying why.
+In other logs ``odometry`` is the FLASER odom triplet and ``reference_poses`` is None.
 """
 
 from __future__ import annotations
@@ -211,6 +213,23 @@ def _corrected_raw_odometry(poses: np.ndarray, odom_xyz: np.ndarray, odom_before
     return _poses.chain(start, inc)
 
 
+def _without_raw_odometry(reference: np.ndarray, odometry: np.ndarray) -> int:
+    """Steps where a corrected log's rebuilt odometry stands exactly still while its corrected
+    pose moves (more than 1 mm or 1 mrad), when they are more than half of all steps, else 0.
+
+    Some corrected logs (Orebro's) write no raw odometry at all: each ODOM line repeats the
+    corrected pose of the scan before it, so the rebuilt chain stands still at almost every
+    scan and its rare moves copy the reference. A robot's odometry reads exactly zero only
+    while it stands, and a corrected log holds a scan only after the robot moved."""
+    if len(reference) < 3:
+        return 0
+    ref = _poses.between(reference[:-1], reference[1:])
+    odo = _poses.between(odometry[:-1], odometry[1:])
+    moved = (np.hypot(ref[:, 0], ref[:, 1]) > 1e-3) | (np.abs(ref[:, 2]) > 1e-3)
+    still = int(np.count_nonzero(moved & np.all(odo == 0.0, axis=1)))
+    return still if 2 * still > len(ref) else 0
+
+
 def _warn_time_order(times: np.ndarray, lines: list[int], path) -> None:
     back = np.nonzero(np.diff(times) <= 0)[0]
     if back.size:
@@ -258,6 +277,7 @@ def read_carmen(
     all_ranges = np.concatenate(ranges)
     odom_stream = np.array(p.odom).reshape(-1, 4) if p.odom else None
 
+    odometry_note = ""
     if laser == "FLASER":
         angles, convention = _flaser_layouts([r.size for r in ranges], beam_angles)
         threshold, code_found = _no_return_threshold(all_ranges, max_range, path)
@@ -271,6 +291,19 @@ def read_carmen(
                 if odom_stream is not None
                 else None
             )
+            still = 0 if odometry is None else _without_raw_odometry(reference, odometry)
+            if still:
+                odometry = None
+                odometry_note = (
+                    f"none: the ODOM lines repeat the corrected poses ({still} of {len(reference) - 1} "
+                    "steps stand still while the corrected pose moves)"
+                )
+                warnings.warn(
+                    f"{path}: no raw odometry (the ODOM lines repeat the corrected poses: {still} of "
+                    f"{len(reference) - 1} steps stand still while the corrected pose moves); "
+                    "the log is read without odometry",
+                    stacklevel=2,
+                )
         else:
             reference, odometry = None, pose6[:, 3:6]
         mount = (0.0, 0.0, 0.0)
@@ -317,6 +350,8 @@ def read_carmen(
         "ignored_messages": dict(sorted(p.ignored.items())),
         "first_line": lines[0],
     }
+    if odometry_note:
+        metadata["odometry"] = odometry_note
     return LaserLog(
         times=times,
         ranges=ranges,
