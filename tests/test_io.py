@@ -234,7 +234,9 @@ def test_corrected_log_without_raw_odometry_reads_none(tmp_path):
     rebuilt chain would stand still at every scan while the robot moves, so the reader gives
     no odometry, says so once and records why -- it never hands on a still or copied chain."""
     rng = np.random.default_rng(5)
-    corrected = chain([0.0, 0.0, 0.0], np.column_stack([rng.uniform(0.5, 1.5, 20), np.zeros(20), rng.normal(0, 0.3, 20)]))
+    corrected = chain(
+        [0.0, 0.0, 0.0], np.column_stack([rng.uniform(0.5, 1.5, 20), np.zeros(20), rng.normal(0, 0.3, 20)])
+    )
     lines = ["PARAM robot_frontlaser_offset 0.0 nohost 0", "ODOM 0 0 0 0 0 0 0 pippo 0"]
     for pose in corrected:
         pv = f"{pose[0]:.6f} {pose[1]:.6f} {pose[2]:.6f}"
