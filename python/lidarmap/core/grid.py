@@ -34,6 +34,8 @@ import numpy as np
 
 from .. import _core
 from ._validate import as_points, as_pose, as_vector, positive, real
+from ._grid_files import FREE_THRESH, OCCUPIED_THRESH, PIXEL_FREE, PIXEL_OCCUPIED, PIXEL_UNKNOWN  # noqa: F401  (importable here as before)
+from ._grid_files import load_map, save_map
 from .defaults import THESIS_GRID  # the C++ GridOptions defaults are the same values
 
 __all__ = ["OccupancyGrid", "bresenham_line"]
@@ -43,12 +45,6 @@ __all__ = ["OccupancyGrid", "bresenham_line"]
 _BLOCK_CELLS = 1 << 22
 
 PathLike = Union[str, "os.PathLike[str]"]
-
-# ROS map_server conventions (trinary mode, negate 0): a pixel v means occupancy (255 - v) / 255;
-# above OCCUPIED_THRESH it is occupied, below FREE_THRESH free, unknown in between.
-OCCUPIED_THRESH = 0.65
-FREE_THRESH = 0.196
-PIXEL_OCCUPIED, PIXEL_FREE, PIXEL_UNKNOWN = 0, 254, 205
 
 
 def bresenham_line(i0: int, j0: int, i1: int, j1: int) -> np.ndarray:
@@ -412,37 +408,7 @@ class OccupancyGrid:
         (at most 2^22 cells, 32 MiB, at a time), so memory stays bounded; the file takes one
         byte per cell of the box (a 1 km x 1 km box at 5 cm: 400 MB).
         """
-        import yaml
-
-        base = Path(path)
-        if base.suffix.lower() in (".yaml", ".yml", ".pgm"):
-            base = base.with_suffix("")
-        pgm, yml = base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
-        with self._lock:
-            rows, cols = self._g.rows, self._g.cols
-            x0, y0 = self._g.origin_x, self._g.origin_y
-            step = max(1, _BLOCK_CELLS // cols)
-            with open(pgm, "wb") as f:
-                f.write(b"P5\n%d %d\n255\n" % (cols, rows))
-                for top in range(rows, 0, -step):  # the top of the map first
-                    lo = max(0, top - step)
-                    p = self._g.probability_window(lo, 0, top - lo, cols)
-                    pixels = np.full(p.shape, PIXEL_UNKNOWN, dtype=np.uint8)
-                    pixels[p > OCCUPIED_THRESH] = PIXEL_OCCUPIED
-                    pixels[p < FREE_THRESH] = PIXEL_FREE
-                    f.write(np.ascontiguousarray(pixels[::-1]).tobytes())
-        meta = {
-            "image": pgm.name,
-            "mode": "trinary",
-            "resolution": float(self.resolution),
-            "origin": [float(x0), float(y0), 0.0],
-            "negate": 0,
-            "occupied_thresh": OCCUPIED_THRESH,
-            "free_thresh": FREE_THRESH,
-        }
-        with open(yml, "w", encoding="utf-8") as f:
-            yaml.safe_dump(meta, f, sort_keys=False, default_flow_style=None)
-        return yml
+        return save_map(self, path, _BLOCK_CELLS)
 
     @classmethod
     def load(cls, path_yaml: PathLike, **options) -> "OccupancyGrid":
@@ -459,63 +425,4 @@ class OccupancyGrid:
         file that is not a map YAML or an image that cannot be decoded raises
         :class:`lidarmap.MapFileError` (a ValueError) naming the file.
         """
-        import yaml
-        from PIL import Image
-
-        from ..errors import Error, MapFileError
-        from ..io._stream import open_regular
-
-        yml = Path(path_yaml)
-        with open_regular(yml, "map YAML") as f:  # missing, a directory, a FIFO: OSError, no hang
-            raw = f.read((1 << 20) + 1)
-        if len(raw) > 1 << 20:
-            raise MapFileError(f"{yml}: larger than 1 MiB: not a map YAML")
-        try:
-            meta = yaml.safe_load(raw.decode("utf-8"))
-        except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
-            raise MapFileError(f"{yml}: not a YAML file: {exc}") from None
-        if not isinstance(meta, dict) or not {"image", "resolution", "origin"} <= meta.keys():
-            raise MapFileError(f"{yml}: a map YAML needs image, resolution and origin")
-        mode = meta.get("mode", "trinary")
-        if mode != "trinary":
-            raise MapFileError(f"{yml}: only mode 'trinary' maps can be loaded, got {mode!r}")
-        try:
-            origin = [float(v) for v in meta["origin"]]
-            resolution = positive(meta["resolution"], "resolution", "m")
-            negate = int(meta.get("negate", 0))
-            occupied_thresh = float(meta.get("occupied_thresh", OCCUPIED_THRESH))
-            free_thresh = float(meta.get("free_thresh", FREE_THRESH))
-        except (TypeError, ValueError, OverflowError) as exc:
-            raise MapFileError(f"{yml}: bad value: {exc}") from None
-        if len(origin) != 3 or origin[2] != 0.0 or not np.isfinite(origin).all():
-            raise MapFileError(
-                f"{yml}: origin must be a finite [x, y, 0] (rotated maps are not supported), got {meta['origin']}"
-            )
-        if not isinstance(meta["image"], str):
-            raise MapFileError(f"{yml}: image must be a file name, got {meta['image']!r}")
-        image = Path(meta["image"])
-        image_path = image if image.is_absolute() else yml.parent / image
-        with open_regular(image_path, "map image") as fh:
-            try:
-                with Image.open(fh) as img:
-                    if img.mode not in ("L", "1"):
-                        raise MapFileError(f"{image_path}: expected an 8-bit greyscale image, got mode {img.mode}")
-                    pixels = np.asarray(img.convert("L"), dtype=np.uint8)[::-1]
-            except Error:
-                raise
-            except Exception as exc:  # PIL's UnidentifiedImageError, OSError, DecompressionBombError, ...
-                raise MapFileError(f"{image_path}: not a readable image: {exc}") from None
-        if pixels.ndim != 2 or pixels.size == 0:
-            raise MapFileError(f"{image_path}: an empty image")
-        rows, cols = pixels.shape
-        grid = cls._from_geometry(rows, cols, resolution, (origin[0], origin[1]), **options)
-        step = max(1, _BLOCK_CELLS // cols)
-        for i in range(0, rows, step):  # in blocks of rows: no float copy of the whole image
-            block = pixels[i : i + step].astype(np.float64)
-            occ = block / 255.0 if negate else (255.0 - block) / 255.0
-            values = np.zeros(block.shape)
-            values[occ > occupied_thresh] = grid.clamp
-            values[occ < free_thresh] = -grid.clamp
-            if values.any() or not grid.growable:
-                grid._g.set_window(i, 0, values)
-        return grid
+        return load_map(cls, path_yaml, _BLOCK_CELLS, **options)
