@@ -18,7 +18,8 @@ so that a recording replays in the chunks the live run had.
 The class is in four parts: this module (options, state, the background thread),
 :mod:`lidarmap.link._connection` (connecting, the protocol, dropping),
 :mod:`lidarmap.link._send` (commands, heartbeats, pings) and :mod:`lidarmap.link._decode`
-(bytes to rows, the robot's clock).
+(bytes to rows, the robot's clock). What stays here, over 400 lines, is one class's
+options, state and background thread: split further, RobotLink would be read in more places.
 """
 
 from __future__ import annotations

@@ -42,6 +42,9 @@ the ESP32 does.
 >>> from lidarmap.sim import load_scenario
 >>> with SimRobotServer(load_scenario("thesis-a").simulator(seed=0), port=0) as server:
 ...     print(server.port)        # the port the system chose
+
+About 400 lines with this docstring, and one concern (the adapter's loop: simulator to
+firmware to sockets); its client connections are in :mod:`lidarmap.link._server_clients`.
 """
 
 from __future__ import annotations
