@@ -401,11 +401,13 @@ void define_firmware(py::module_& m) {
       "encode_x4_packet",
       [](bool zero, int freq, int first_q6, int last_q6,
          const py::array_t<uint16_t, py::array::c_style | py::array::forcecast>& distances) {
-        if (freq < 0 || freq > 127) throw py::value_error("scan frequency must be 0..127 (0.1 Hz)");
+        if (freq < 0 || freq > fw::kX4MaxScanDecihertz)
+          throw py::value_error("scan frequency must be 0.." + std::to_string(fw::kX4MaxScanDecihertz) + " (0.1 Hz)");
         if (first_q6 < 0 || first_q6 >= 360 * 64 || last_q6 < 0 || last_q6 >= 360 * 64)
           throw py::value_error("angles must be 0..23039 (1/64 degree)");
         const size_t n = static_cast<size_t>(distances.size());
-        if (n < 1 || n > fw::kX4MaxSamples) throw py::value_error("an X4 packet holds 1..255 samples");
+        if (n < 1 || n > fw::kX4MaxSamples)
+          throw py::value_error("an X4 packet holds 1.." + std::to_string(fw::kX4MaxSamples) + " samples");
         uint8_t out[fw::kX4MaxPacketSize];
         const size_t size = fw::encode_x4_packet(out, sizeof out, zero, static_cast<uint8_t>(freq),
                                                  static_cast<uint16_t>(first_q6), static_cast<uint16_t>(last_q6),

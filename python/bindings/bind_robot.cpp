@@ -16,7 +16,10 @@
 
 #include "common.hpp"
 #include "lidarmap_fw/angles.hpp"
+#include "lidarmap_fw/auth.hpp"
 #include "lidarmap_fw/bridge.hpp"
+#include "lidarmap_fw/gyro.hpp"
+#include "lidarmap_fw/protocol.hpp"
 #include "lidarmap_fw/robot.hpp"
 #include "lidarmap_fw/text.hpp"
 #include "lidarmap_fw/x4.hpp"
@@ -128,7 +131,7 @@ struct Config {
   double max_wheel_speed = 0.4398;    // m/s at full duty
   double wheel_base = 0.135;          // m
   uint16_t pulses_per_revolution = 20;
-  uint16_t calibration_samples = 5000;
+  uint16_t calibration_samples = fw::mpu6050::kCalibrationSamples;
   double angle_tolerance_deg = 1.0 / 64.0;  // X4 packets reproduce every sample angle within this
   size_t max_packet_samples = 40;           // as the X4's packets
   uint16_t lidar_batch_samples = 40;        // the Bridge gathers short packets into frames this long
@@ -143,7 +146,7 @@ class VirtualRobot {
         robot_(robot_params(c), uno_to_esp_) {
     if (c.key) {
       if (!robot_.set_key(reinterpret_cast<const uint8_t*>(c.key->data()), c.key->size()))
-        throw py::value_error("key must be 1 to 64 bytes");
+        throw py::value_error("key must be 1 to " + std::to_string(fw::kMaxKeySize) + " bytes");
     }
     for (size_t i = 0; i < fw::kMaxPcClients; ++i) {
       pc_out_[i].open = false;
@@ -501,11 +504,12 @@ void define_robot(py::module_& m) {
                  "The firmware's Bridge (ESP32) and Robot (UNO) behind a simulator; calls are serialised.")
       .def(py::init([](const Config& c) {
              if (c.max_packet_samples < 1 || c.max_packet_samples > fw::kX4MaxSamples)
-               throw py::value_error("max_packet_samples must be 1..255");
+               throw py::value_error("max_packet_samples must be 1.." + std::to_string(fw::kX4MaxSamples));
              if (c.sample_interval_us == 0) throw py::value_error("sample_interval_us must be > 0");
              if (c.lidar_batch_samples < 1 || c.lidar_batch_samples > fw::kMaxSamplesPerBatch)
-               throw py::value_error("lidar_batch_samples must be 1..170");
-             if (c.scan_decihertz > 127) throw py::value_error("scan_decihertz must be 0..127");
+               throw py::value_error("lidar_batch_samples must be 1.." + std::to_string(fw::kMaxSamplesPerBatch));
+             if (c.scan_decihertz > fw::kX4MaxScanDecihertz)
+               throw py::value_error("scan_decihertz must be 0.." + std::to_string(fw::kX4MaxScanDecihertz));
              if (!(c.max_wheel_speed > 0.0) || !(c.wheel_base > 0.0) || !std::isfinite(c.max_wheel_speed) ||
                  !std::isfinite(c.wheel_base))
                throw py::value_error("max_wheel_speed and wheel_base must be finite and > 0");

@@ -24,6 +24,7 @@ const uint8_t kX4HeaderByte1 = 0x55;
 const size_t kX4HeaderSize = 10;
 const size_t kX4MaxSamples = 255;
 const size_t kX4MaxPacketSize = kX4HeaderSize + 2 * kX4MaxSamples;
+const uint8_t kX4MaxScanDecihertz = 127;  // the zero packet's scan frequency (0.1 Hz) has 7 bits
 
 // Commands to the X4 (sent by the host or the ESP32): start and stop scanning.
 const uint8_t kX4CommandStartScan[2] = {0xA5, 0x60};
