@@ -8,9 +8,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..io._text import LogFormatError, numbers, read_lines
+from ..io._text import LogFormatError
 from ..core._poses import between
-from ._trajectories import lookup_poses
+from ._trajectories import _lines_of_eight, lookup_poses
 
 
 # ------------------------------------------------------------------ Kümmerle relations
@@ -24,15 +24,9 @@ def read_relations(path) -> np.ndarray:
     with the line number, as do lines without 8 numbers.
     """
     rows = []
-    for lineno, text in read_lines(path):
-        toks = text.split()
-        if not toks or toks[0].startswith("#"):
-            continue
-        if len(toks) != 8:
-            raise LogFormatError(
-                path, lineno, f"a relation needs 8 values (timestamp1 timestamp2 x y z roll pitch yaw), got {len(toks)}"
-            )
-        t1, t2, x, y, z, roll, pitch, yaw = numbers(toks, path, lineno, "relation")
+    needs = "a relation needs 8 values (timestamp1 timestamp2 x y z roll pitch yaw)"
+    for lineno, values in _lines_of_eight(path, needs, "relation"):
+        t1, t2, x, y, z, roll, pitch, yaw = values
         if z != 0.0 or roll != 0.0 or pitch != 0.0:
             raise LogFormatError(path, lineno, "not a planar relation (z, roll or pitch is not zero)")
         rows.append((t1, t2, x, y, yaw))

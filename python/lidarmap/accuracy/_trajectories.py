@@ -43,6 +43,18 @@ def write_tum(path, trajectory) -> None:
             fh.write(f"{t:.6f} {x:.6f} {y:.6f} 0 0 0 {qz:.9f} {qw:.9f}\n")
 
 
+def _lines_of_eight(path, needs: str, what: str):
+    """(line number, its 8 numbers) of every line of ``path`` but blank ones and ``#`` comments;
+    a line of another length raises LogFormatError ``"{needs}, got N"`` with its number."""
+    for lineno, text in read_lines(path):
+        toks = text.split()
+        if not toks or toks[0].startswith("#"):
+            continue
+        if len(toks) != 8:
+            raise LogFormatError(path, lineno, f"{needs}, got {len(toks)}")
+        yield lineno, numbers(toks, path, lineno, what)
+
+
 def read_tum(path) -> np.ndarray:
     """Read a TUM trajectory file into (N, 4) [t s, x m, y m, theta rad].
 
@@ -52,15 +64,8 @@ def read_tum(path) -> np.ndarray:
     8 numbers or with a zero quaternion raises LogFormatError with its line number.
     """
     rows = []
-    for lineno, text in read_lines(path):
-        toks = text.split()
-        if not toks or toks[0].startswith("#"):
-            continue
-        if len(toks) != 8:
-            raise LogFormatError(
-                path, lineno, f"a TUM line needs 8 values (timestamp x y z qx qy qz qw), got {len(toks)}"
-            )
-        t, x, y, _, qx, qy, qz, qw = numbers(toks, path, lineno, "TUM pose")
+    for lineno, values in _lines_of_eight(path, "a TUM line needs 8 values (timestamp x y z qx qy qz qw)", "TUM pose"):
+        t, x, y, _, qx, qy, qz, qw = values
         if qx * qx + qy * qy + qz * qz + qw * qw == 0.0:
             raise LogFormatError(path, lineno, "the quaternion is zero")
         rows.append((t, x, y, math.atan2(2.0 * (qw * qz + qx * qy), qw * qw + qx * qx - qy * qy - qz * qz)))
