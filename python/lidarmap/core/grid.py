@@ -19,6 +19,9 @@ extent. Every cell keeps its place in the world. Its :attr:`~OccupancyGrid.shape
 :attr:`~OccupancyGrid.origin` describe the box holding the initial square and every cell ever
 updated; :attr:`~OccupancyGrid.log_odds` and :meth:`~OccupancyGrid.probability` copy that box
 out densely (unknown cells 0 / 0.5), :meth:`~OccupancyGrid.log_odds_window` any part of it.
+
+The map files of :meth:`~OccupancyGrid.save` and :meth:`~OccupancyGrid.load` are written and read in
+``_grid_files``; what stays here, a little over 400 lines, is the one class's options, updates and views.
 """
 
 from __future__ import annotations
