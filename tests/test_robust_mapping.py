@@ -147,6 +147,87 @@ def test_the_correlative_search_finds_a_scan_far_outside_the_icp_gate():
     assert math.hypot(*(est[:2] - truth[:2])) < 0.03 and abs(est[2] - truth[2]) < 0.02
 
 
+class _Landscape(ScanMatcher):
+    """A scan matcher whose ICP lands, from the prediction, 0.3 m ahead of it (a slide past
+    max_shift) with fitness ``slid_fit``, and from every other start at that start with
+    fitness 0.7 (acceptable); half-way to the slid pose the scan fits ``half_fit``. The
+    decision of :meth:`ScanMatcher.match` alone."""
+
+    def __init__(self, cfg, slid_fit, half_fit):
+        super().__init__(cfg)
+        self.slid_fit, self.half_fit = slid_fit, half_fit
+        self.asked = []
+
+    def icp(self, source, matcher, init):
+        from lidarmap.core.icp import IcpResult
+        from lidarmap.se2 import matrix_to_pose, pose_to_matrix
+
+        start = matrix_to_pose(init)
+        if np.allclose(start, np.zeros(3)):
+            pose, fit = np.array([0.3, 0.0, 0.0]), self.slid_fit
+        else:
+            pose, fit = start, 0.7
+        return IcpResult(pose_to_matrix(pose), True, 5, fit, 0.02, int(fit * 100), np.eye(3) * 1e-4)
+
+    def fitness_at(self, pts, local, pose):
+        self.asked.append(np.asarray(pose).copy())
+        return self.half_fit
+
+
+@pytest.mark.parametrize(
+    "slid_fit, half_fit, wins",
+    [
+        (0.95, 0.5, "slid"),  # a valley between the prediction and the slid pose: the prediction was off
+        (0.95, 0.9, "other start"),  # level all the way: a slide along a corridor
+        (0.78, 0.5, "other start"),  # the slid alignment explains too little more of the scan
+        (0.7, 0.5, "other start"),
+    ],
+)
+def test_an_alignment_that_slid_wins_only_across_a_valley_of_the_fit(slid_fit, half_fit, wins):
+    """The prediction's alignment slid 0.3 m from it; another start's is acceptable. The
+    slid one is taken (as a recovery: the prediction was off) only when it explains more
+    than SLID_DOMINANCE (a tenth) of the scan more and the scan half-way back to the
+    prediction a tenth less; otherwise the slide is refused as before."""
+    from lidarmap.mapping.matching import SLID, SLID_DOMINANCE
+    from lidarmap.se2 import matrix_to_pose
+
+    cfg = MapperConfig.preset("default").icp
+    sm = _Landscape(cfg, slid_fit, half_fit)
+    assert sm.judge(sm.icp(None, None, np.eye(3)), np.zeros(3)) == SLID
+    local = LocalMap(cfg)  # empty: the stand-in ICP needs no map
+    m = sm.match(np.zeros((50, 2)), local, np.zeros(3), None, np.diag([1e-4, 1e-4, 1e-4]), lost=False)
+    assert m.ok and m.recovered and m.attempts == 12  # the 12 rotated starts were tried
+    if wins == "slid":
+        assert slid_fit > 0.7 + SLID_DOMINANCE and half_fit < slid_fit - SLID_DOMINANCE
+        np.testing.assert_allclose(matrix_to_pose(m.result.matrix), [0.3, 0.0, 0.0])
+    else:
+        assert m.result.fitness == 0.7 and abs(matrix_to_pose(m.result.matrix)[2]) > 0.05
+    if slid_fit > 0.7 + SLID_DOMINANCE:  # the half-way pose asked is half-way to the slid one
+        np.testing.assert_allclose(sm.asked, [[0.15, 0.0, 0.0]])
+    else:
+        assert sm.asked == []
+
+
+def test_fitness_at_is_the_fraction_of_the_scan_near_the_map():
+    segs = room_segments(4.0)
+    cfg = MapperConfig.preset("default").icp
+    local = LocalMap(cfg)
+    local.add(np.zeros(3), scan((0.0, 0.0, 0.0), n=720, noise=0.0, segments=segs))
+    pts = scan((0.0, 0.0, 0.0), n=360, noise=0.0, segments=segs)
+    sm = ScanMatcher(cfg)
+    assert sm.fitness_at(pts, local, np.zeros(3)) == 1.0
+    # placed off the truth, it is the brute-force fraction of points within the gate
+    from scipy.spatial import cKDTree
+
+    for pose in ([0.5, 0.0, 0.0], [0.05, -0.08, 0.1], [0.0, 0.0, 0.3]):
+        c, s_ = math.cos(pose[2]), math.sin(pose[2])
+        world = pts @ np.array([[c, s_], [-s_, c]]) + np.array(pose[:2])
+        d, _ = cKDTree(local.points).query(world)
+        expected = float(np.mean(d <= cfg.max_distance))
+        assert 0.0 < expected < 1.0
+        assert sm.fitness_at(pts, local, np.array(pose)) == pytest.approx(expected, abs=1e-9)
+
+
 def test_constant_velocity_noise_grows_with_the_motion():
     small = increment_sigmas([0.01, 0.0, 0.0], CONSTANT_VELOCITY_NOISE)
     large = increment_sigmas([1.0, 0.0, 0.3], CONSTANT_VELOCITY_NOISE)

@@ -23,6 +23,16 @@ did not slide far from where it started (``max_shift``, ``max_turn``): point-to-
 nothing along a corridor. ICP's own convergence flag is not used: against a dense local map
 it can keep trading a few correspondences at sub-millimetre steps until max_iterations, at a
 perfectly good pose.
+
+A slide is told from a prediction that was off by the fit on the way: along a corridor the
+scan fits about equally well all the way from the start to where ICP slid, while a wrong
+prediction lies across a valley of the fit from where the scan matches. An alignment
+refused only for sliding replaces the acceptable one of another start when it explains more
+than ``SLID_DOMINANCE`` (a tenth) of the scan more, and the scan placed half-way back to its
+start explains a tenth less. (On the GMapping-corrected CSAIL log, whose odometry errs by
+0.2-0.4 rad, 5 of the 6 starts that won with a tenth less fit than a slid alignment were
+wrong; in the Infinite Corridor the same rule without the half-way test took 4 slides of
+0.25-0.41 m along it.)
 """
 
 from __future__ import annotations
@@ -52,6 +62,10 @@ __all__ = [
 CORRELATIVE_RESOLUTION = 0.05  # m, cells of the local map's likelihood field
 CORRELATIVE_MAX_WINDOW = 2.0  # m, the widest correlative search around the prediction
 LOST_AFTER = 3  # scans in a row without an acceptable alignment: lost
+# An alignment refused only for sliding from its start replaces an acceptable one from
+# another start that explains this much less of the scan (fitness): see ScanMatcher.match.
+SLID_DOMINANCE = 0.1
+SLID = "slid from its start"
 
 
 class MotionReach:
@@ -189,7 +203,7 @@ class ScanMatcher:
         if start is not None:
             d = _between(start, _pose_of(r.matrix))
             if math.hypot(d[0], d[1]) > i.max_shift or abs(d[2]) > i.max_turn:
-                return "slid from its start"
+                return SLID
         return ""
 
     def acceptable(self, r: IcpResult, start: Optional[np.ndarray] = None) -> bool:
@@ -227,21 +241,45 @@ class ScanMatcher:
             for k in range(1, n + 1):
                 for sign in (1.0, -1.0):
                     starts.append(_compose(pred, (0.0, 0.0, sign * k * i.recover_step)))
+        slid = [(best, pred)] if out.why == SLID else []  # (alignment, its start)
         for start in starts:
-            self._try(out, pts, local, start)
+            self._try(out, pts, local, start, slid)
             out.attempts += 1
         if not out.ok:
-            self._correlative(out, pts, local, pred, P, lost, reach)
+            self._correlative(out, pts, local, pred, P, lost, reach, slid)
+        if out.ok and out.recovered and slid:
+            top, start = max(slid, key=lambda rs: rs[0].fitness)
+            if top.fitness > out.result.fitness + SLID_DOMINANCE and self._crossed_a_valley(pts, local, top, start):
+                out.result, out.why = top, ""
         return out
 
-    def _try(self, out: Match, pts: np.ndarray, local: LocalMap, start: np.ndarray) -> None:
+    def _crossed_a_valley(self, pts: np.ndarray, local: LocalMap, r: IcpResult, start: np.ndarray) -> bool:
+        """Whether alignment ``r`` reached its pose from ``start`` through poorer fits: the
+        scan placed half-way between the two explains ``SLID_DOMINANCE`` less of it. Along a
+        corridor the fit stays level the whole way (a slide); a prediction that was off lies
+        across a valley of the fit from where the scan matches."""
+        end = _pose_of(r.matrix)
+        d = end - start
+        d[2] = math.remainder(d[2], 2.0 * math.pi)
+        return self.fitness_at(pts, local, start + 0.5 * d) < r.fitness - SLID_DOMINANCE
+
+    def fitness_at(self, pts: np.ndarray, local: LocalMap, pose: np.ndarray) -> float:
+        """Fraction of the scan ``pts`` (sensor frame) that, placed at ``pose`` (x m, y m,
+        theta rad), has a local-map point within ``max_distance`` m: ICP's fitness, not
+        iterated."""
+        r = local.matcher.align(pts, init=pose_to_matrix(pose), max_iterations=0, max_distance=self.cfg.max_distance)
+        return r.fitness
+
+    def _try(self, out: Match, pts: np.ndarray, local: LocalMap, start: np.ndarray, slid: list) -> None:
         r = self.icp(pts, local.matcher, pose_to_matrix(start))
         why = self.judge(r, start)
+        if why == SLID:
+            slid.append((r, start))
         if _better(r, not why, out.result, out.ok, self.cfg.recover_margin):
             out.result, out.why, out.recovered = r, why, True
 
     def _correlative(
-        self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray, lost: bool, reach
+        self, out: Match, pts: np.ndarray, local: LocalMap, pred: np.ndarray, P: np.ndarray, lost: bool, reach, slid
     ) -> None:
         """The correlative search over the 3-sigma window of ``P`` or ``reach()`` (m, rad),
         whichever is wider (at least 0.25 m and 0.1 rad), doubled while lost and nothing
@@ -256,7 +294,7 @@ class ScanMatcher:
             res = local.field().match(pts, pred, lw, aw)
             out.correlative += 1
             if res.found:
-                self._try(out, pts, local, res.pose)
+                self._try(out, pts, local, res.pose, slid)
             if not res.found or not lost or (lw >= CORRELATIVE_MAX_WINDOW and aw >= math.pi):
                 return
             lin, ang = 2.0 * lin, 2.0 * ang
