@@ -238,9 +238,9 @@ def test_corrected_log_without_raw_odometry_reads_none(tmp_path):
         [0.0, 0.0, 0.0], np.column_stack([rng.uniform(0.5, 1.5, 20), np.zeros(20), rng.normal(0, 0.3, 20)])
     )
     lines = ["PARAM robot_frontlaser_offset 0.0 nohost 0", "ODOM 0 0 0 0 0 0 0 pippo 0"]
-    for pose in corrected:
-        pv = f"{pose[0]:.6f} {pose[1]:.6f} {pose[2]:.6f}"
-        lines += [f"FLASER 4 1.5 1.5 1.5 1.5 {pv} {pv} 0 pippo 0", f"ODOM {pv} 0 0 0 0 pippo 0", "NEFF 60"]
+    for k, pose in enumerate(corrected):
+        pv, t = f"{pose[0]:.6f} {pose[1]:.6f} {pose[2]:.6f}", f"{0.5 * (k + 1):.1f}"
+        lines += [f"FLASER 4 1.5 1.5 1.5 1.5 {pv} {pv} {t} pippo {t}", f"ODOM {pv} 0 0 0 0 pippo 0", "NEFF 60"]
     path = tmp_path / "still-corrected.log"
     path.write_text("\n".join(lines) + "\n")
     with pytest.warns(UserWarning, match=r"still-corrected\.log: no raw odometry .*20 of 20 steps stand still"):
