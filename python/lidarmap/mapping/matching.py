@@ -155,7 +155,9 @@ class LocalMap:
 @dataclass
 class Match:
     """The outcome of :meth:`ScanMatcher.match`: the best alignment, why it is not acceptable
-    (judged against its own start), whether a start other than the prediction won, and how many extra starts and correlative
+    (judged against its own start), whether it is a recovery (a start other than the
+    prediction won, or the prediction's own alignment won against such a start although it
+    slid: the filter may restart from it), and how many extra starts and correlative
     searches it took."""
 
     result: IcpResult
@@ -225,7 +227,9 @@ class ScanMatcher:
         ``P``), with the constant-velocity pose ``cv`` (or None) as another start; ``lost``
         lets the correlative search widen; ``reach()`` gives the least window (m, rad) it
         searches (:meth:`MotionReach.window`), asked only when the search runs (None: no
-        least window)."""
+        least window). An alignment refused only for sliding from its start wins against an
+        acceptable one that explains ``SLID_DOMINANCE`` less of the scan when the fit dips
+        half-way back to its start (see the module docstring)."""
         i = self.cfg
         best = self.icp(pts, local.matcher, pose_to_matrix(pred))
         out = Match(best, self.judge(best, pred), False)
