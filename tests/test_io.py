@@ -184,6 +184,20 @@ def test_corrected_log_odometry_is_raw_not_the_reference(name, request):
     assert np.median(trans) < 0.1 and np.median(rot) < 5.0  # but close to it, step by step
 
 
+def test_orebro_corrected_log_has_no_raw_odometry_and_says_so():
+    """Orebro's ODOM lines repeat its corrected poses; every other corrected log keeps its
+    rebuilt odometry (checked above for Intel and ACES)."""
+    path = dataset("radish/orebro-corrected.log.gz")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        log = read_log(path)
+    said = [str(w.message) for w in caught]
+    assert any("no raw odometry" in m and "219 of 236 steps stand still" in m for m in said)
+    assert any("236 scan timestamp(s) do not increase" in m for m in said)  # every stamp is 0
+    assert log.odometry is None and log.reference_poses.shape == (237, 3)
+    assert "219 of 236" in log.metadata["odometry"]
+
+
 def _corrected_log_text(raw, corrected):
     """A GMapping-style corrected log made from raw odometry (K substeps per scan) and corrected poses."""
     lines = ["# message formats defined: PARAM SYNC ODOM FLASER", "PARAM robot_frontlaser_offset 0.0 nohost 0"]
