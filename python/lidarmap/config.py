@@ -1,5 +1,8 @@
 """The mapper's configuration: a typed object with presets that loads from and saves to YAML.
 
+One module of about 600 lines on purpose: it is one schema, a dataclass a section with every
+field documented where it is declared, which the presets, YAML loading and saving walk whole.
+
 Every value is SI (m, rad, s; covariances in m^2 and rad^2). Two presets:
 
 ``thesis``

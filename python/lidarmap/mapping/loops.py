@@ -17,6 +17,10 @@ and optimises it (:class:`lidarmap.PoseGraph`, sparse Levenberg-Marquardt) with 
 kernel on the loop edges, so that a wrong closure in a repetitive corridor cannot drag
 the graph. The search is repeated from the optimised poses, which brings more places
 within reach.
+
+One module of about 470 lines: the local and global searches, the gates measured on the log
+and the graph they feed share the submaps and the verification, and each would reach into
+the others' internals if split.
 """
 
 from __future__ import annotations

@@ -32,6 +32,10 @@ The mapper composes small parts, each in its own module and tested on its own:
 The "predicted" trajectory is the dead reckoning of the control input alone (the thesis's
 black dashed line); the "corrected" one is the EKF's (green dashed); the "optimized" one is
 the corrected one after loop closure.
+
+The module is about 550 lines: the Mapper's state, its pipeline and the prediction helpers
+(the odometry increment, its calibration, the constant-velocity guess), which are the next
+part to move into a small object of their own.
 """
 
 from __future__ import annotations
