@@ -181,14 +181,15 @@ def loop_gates(poses, scans: Sequence[np.ndarray], cfg) -> LoopGates:
 
 def _loop_gates(poses: np.ndarray, scans: List[np.ndarray], cfg) -> LoopGates:
     fixed = LoopGates(cfg.min_fitness, cfg.max_rmse, cfg.max_position_sigma, cfg.max_heading_sigma)
-    h = max(int(cfg.submap_keyframes), 1)
+    h = int(cfg.submap_keyframes)
     if not cfg.adaptive_gates or len(poses) < 2 * h + 2 + 10:
         return fixed
+    submaps = _Submaps(poses, scans, cfg)
     rows = []
     for k in np.unique(np.linspace(2 * h + 1, len(poses) - 1, GATE_REFERENCES).astype(int)):
-        j = int(k) - h - 1  # its submap: keyframes k - 2h - 1 .. k - 1
-        sub = _submap(poses, scans, j, h, cfg.voxel)
-        if len(sub) < 20 or len(scans[k]) < 20:
+        j = int(k) - h - 1  # its submap, as the search's: keyframes k - 2h - 1 .. k - 1
+        sub = submaps.points(j)
+        if sub is None or len(scans[k]) < 20:
             continue
         init = pose_to_matrix(_between(poses[j], poses[k]))
         fine = IcpMatcher(sub).align(
