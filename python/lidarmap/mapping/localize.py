@@ -28,6 +28,7 @@ from .. import _core
 from ..config import MapperConfig
 from ..core.correlative import CorrelativeMatcher
 from ..core.icp import IcpMatcher
+from ..core._validate import integer, positive, real
 from ..core.se2 import _compose, pose_to_matrix
 from .matching import LocalMap
 from .motion import odometry_sigmas
@@ -138,10 +139,8 @@ class Localizer(ContinuedMapper):
         evidence: float = 0.7,
         verify: int = 4,
     ):
-        if isinstance(verify, bool) or not isinstance(verify, int) or verify < 0:
-            raise ValueError(f"verify must be a whole number of revolutions >= 0, got {verify!r}")
-        if not 0.0 < float(evidence) <= 1.0:
-            raise ValueError(f"evidence must be a fraction in (0, 1], got {evidence!r}")
+        verify = integer(verify, "verify", minimum=0)
+        evidence = real(positive(evidence, "evidence"), "evidence", maximum=1.0)
         p, _, d, config = open_session(session, config)
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, enabled=False))
         saved = _map_points(d)
@@ -165,7 +164,7 @@ class Localizer(ContinuedMapper):
         self._centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
         self._half = float(max(hi - lo)) / 2 + 0.5
         self.global_searches = 0
-        self.verify = int(verify)
+        self.verify = verify
         self.rejected_matches = 0  # global matches the revolutions after them did not confirm
         self._trial: Optional[list] = None
         self.gather = float(gather)
@@ -214,11 +213,7 @@ class Localizer(ContinuedMapper):
         V[2, 2] += sr * sr
         self._motion_steps += 1
         self._wheel_odometry = True
-        r = self._raw_motion
-        c, n = math.cos(r[2]), math.sin(r[2])
-        r[0] += c * raw[0] - n * raw[1]
-        r[1] += n * raw[0] + c * raw[1]
-        r[2] += raw[2]
+        self._raw_motion = _compose(self._raw_motion, raw)
 
     def _flush_motion(self) -> None:
         """The filter's prediction with the odometry composed since the last one."""
