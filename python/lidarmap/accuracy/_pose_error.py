@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core._poses import between
-from ._trajectories import ErrorStats, _nonnegative, as_trajectory, associate, lookup_poses, transform_trajectory
+from ._trajectories import ErrorStats, as_trajectory, associate, lookup_poses, transform_trajectory
 
 
 # ------------------------------------------------------------------ ATE
@@ -62,9 +62,6 @@ def ate(estimate, reference, *, align: bool = True, max_dt: float = 0.01, interp
     return AteResult(ErrorStats.of(errors), motion, int(errors.size), errors)
 
 
-ATE_DEFINITION = "ATE: RMSE of the positions after the best SE(2) alignment, reference interpolated at each pose's time"
-
-
 def trajectory_ate(estimate, reference, *, max_dt: float = 0.05, min_fraction: float = 0.0) -> AteResult:
     """The ATE lidarmap reports everywhere (``replay``, ``demo``, ``eval``, ``figures``,
     ``tune``, the benchmarks): the reference is interpolated at each estimate pose's time
@@ -76,7 +73,7 @@ def trajectory_ate(estimate, reference, *, max_dt: float = 0.05, min_fraction: f
     estimate's poses, pair with the reference, saying how many did.
     """
     est = as_trajectory(estimate, "estimate")
-    truth, ok = lookup_poses(reference, est[:, 0], max_dt=_nonnegative(max_dt, "max_dt"), interpolate=True)
+    truth, ok = lookup_poses(reference, est[:, 0], max_dt=max_dt, interpolate=True)
     n, k = len(est), int(ok.sum())
     if k < 2 or k < min_fraction * n:
         raise ValueError(

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..io._text import LogFormatError, numbers, read_lines
 from ..core._poses import wrap_angle
-from ..core._validate import as_pose
+from ..core._validate import as_pose, real
 
 
 # ------------------------------------------------------------------ trajectories and TUM files
@@ -103,7 +103,7 @@ def lookup_poses(trajectory, times, *, max_dt: float, interpolate: bool = False)
 def _lookup(trajectory, times, max_dt, interpolate):
     """lookup_poses, plus the index of the nearest pose (in time order) and its time offset."""
     traj = as_trajectory(trajectory)
-    dt_max = _nonnegative(max_dt, "max_dt")
+    dt_max = real(max_dt, "max_dt", "s", minimum=0.0)
     t = np.asarray(times, dtype=np.float64).ravel()
     traj = traj[np.argsort(traj[:, 0], kind="stable")]
     ts = traj[:, 0]
@@ -173,10 +173,3 @@ class ErrorStats:
             float(e.max()),
             int(e.size),
         )
-
-
-def _nonnegative(value, name: str) -> float:
-    v = float(value)
-    if not (v >= 0.0) or not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value}")
-    return v

@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from ._obstacle_table import ObstacleTable, obstacle_table
-from ._pose_error import ATE_DEFINITION as ATE_DEFINITION
 from ._pose_error import AteResult, RpeResult, align_se2, ate, rpe
 from ._pose_error import trajectory_ate as trajectory_ate
 from ._relations import RelationResult, read_relations, relation_error

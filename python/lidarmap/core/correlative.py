@@ -18,7 +18,6 @@ sparse for ICP (40 returns), then refine with ICP if sub-cell accuracy is wanted
 
 from __future__ import annotations
 
-import math
 import numbers
 from dataclasses import dataclass
 from typing import Any, Optional, Tuple
@@ -26,7 +25,7 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from .. import _core
-from ._validate import as_points, as_pose, positive
+from ._validate import as_points, as_pose, positive, real
 from .grid import OCCUPIED_THRESH
 
 __all__ = ["CorrelativeMatcher", "CorrelativeResult", "default_angular_step"]
@@ -61,15 +60,6 @@ class CorrelativeResult:
     depth: int
 
 
-def _non_negative(value: Any, name: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a number ({unit}), got {type(value).__name__}")
-    v = float(value)
-    if not (v >= 0.0) or not math.isfinite(v):
-        raise ValueError(f"{name} must be >= 0 and finite ({unit}), got {value}")
-    return v
-
-
 def _unit_interval(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a number in [0, 1], got {type(value).__name__}")
@@ -84,7 +74,7 @@ def default_angular_step(resolution: float, max_range: float) -> float:
     ``resolution`` r m and a scan reaching ``max_range`` d m, so that no point moves more than
     one cell from one heading to the next (Hess et al. 2016); at most pi / 4."""
     r = positive(resolution, "resolution", "m")
-    d = _non_negative(max_range, "max_range", "m")
+    d = real(max_range, "max_range", "m", minimum=0.0)
     return float(_core.correlative_angular_step(r, d))
 
 
@@ -113,7 +103,7 @@ class CorrelativeMatcher:
     ) -> None:
         res = positive(resolution, "resolution", "m")
         sig = _DEFAULT_SIGMA * res if sigma is None else positive(sigma, "sigma", "m")
-        mar = 3.0 * sig if margin is None else _non_negative(margin, "margin", "m")
+        mar = 3.0 * sig if margin is None else real(margin, "margin", "m", minimum=0.0)
         pts = as_points(points, "points", allow_empty=False, check_finite=False)  # C++ checks finiteness
         self._grid = _core.CorrelationGrid.from_points(pts, res, sig, mar)
 
@@ -190,8 +180,8 @@ class CorrelativeMatcher:
         """
         pts = as_points(scan, "scan", allow_empty=False, check_finite=False)  # C++ checks finiteness
         c = as_pose(centre, "centre")
-        lw = _non_negative(linear_window, "linear_window", "m")
-        aw = _non_negative(angular_window, "angular_window", "rad")
+        lw = real(linear_window, "linear_window", "m", minimum=0.0)
+        aw = real(angular_window, "angular_window", "rad", minimum=0.0)
         step = 0.0 if angular_step is None else positive(angular_step, "angular_step", "rad")
         ms = _unit_interval(min_score, "min_score")
         if depth is None:
