@@ -29,7 +29,7 @@ from typing import List, Optional
 from .commands.evaluation import cmd_eval
 from .commands.mapping import cmd_demo, cmd_localize, cmd_replay
 from .commands.options import _add_mapping_options, _positive_int, _size
-from .commands.options import add_image_options as add_image_options  # thesis.figures takes it from here
+from .commands.options import add_image_options as add_image_options  # its old home (CHANGELOG)
 
 __all__ = ["main"]
 

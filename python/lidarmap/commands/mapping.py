@@ -109,11 +109,10 @@ def cmd_localize(args) -> int:
     loc = Localizer(args.map, start=start)
     t0 = time.perf_counter()
     if args.connect is not None:
-        from ..link.cli import _parse_connect
-        from ..link.client import RobotLink
+        from ..link.client import RobotLink, parse_address
         from ..link.live import map_live
 
-        host, port = _parse_connect(args.connect)
+        host, port = parse_address(args.connect)
         summary = map_live(RobotLink(host, port), loc, duration=args.duration)
         seconds = summary["seconds"]
     else:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from ..config import PRESETS
+
 
 def _config(args):
     from ..config import MapperConfig
@@ -15,9 +17,7 @@ def _config(args):
 
 
 def _add_mapping_options(p: argparse.ArgumentParser, out_default: str) -> None:
-    p.add_argument(
-        "--preset", default="default", choices=["default", "thesis"], help="configuration preset (default: %(default)s)"
-    )
+    p.add_argument("--preset", default="default", choices=PRESETS, help="configuration preset (default: %(default)s)")
     p.add_argument("--config", help="a YAML configuration file (overrides --preset; see config.yaml in any output)")
     p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
     p.add_argument("--no-window", action="store_true", help="do not open the live matplotlib window")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from ..config import PRESETS
+
 __all__ = ["add_export_bag_command", "add_topic_options", "topics_of"]
 
 
@@ -75,7 +77,7 @@ def add_export_bag_command(sub) -> None:
     src.add_argument("--scenario", default="office-loop", help="a virtual scenario to run (default: %(default)s)")
     src.add_argument("--log", help="a lidarmap log (.lmlog) instead of a scenario")
     p.add_argument("--seed", type=int, default=0, help="simulation seed (default: %(default)s)")
-    p.add_argument("--preset", default="default", choices=["default", "thesis"], help="configuration preset")
+    p.add_argument("--preset", default="default", choices=PRESETS, help="configuration preset")
     p.add_argument("--config", help="a YAML configuration file (overrides --preset)")
     p.add_argument(
         "--storage", default="sqlite3", choices=["sqlite3", "mcap"], help="bag storage (default: %(default)s)"

@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 from typing import List, Optional
 
+from ..config import PRESETS
 from ._run import _open_link, run_command
 
 __all__ = ["add_link_commands", "main"]
@@ -38,13 +39,6 @@ def _port(text: str) -> int:
     if not 0 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"expected a TCP port 0-65535, got {text!r}")
     return value
-
-
-def _parse_connect(text: str):
-    """``HOST:PORT`` -> (host, port); ValueError naming what is wrong."""
-    from .client import parse_address
-
-    return parse_address(text)
 
 
 def _address(text: str):
@@ -95,9 +89,7 @@ def _add_run(subparsers) -> None:
         help="folder for map.pgm/yaml/png, trajectories (default: out/run)",
     )
     p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: at Ctrl-C)")
-    p.add_argument(
-        "--preset", default="default", choices=["default", "thesis"], help="mapper preset (default: %(default)s)"
-    )
+    p.add_argument("--preset", default="default", choices=PRESETS, help="mapper preset (default: %(default)s)")
     p.add_argument("--config", type=Path, metavar="FILE", help="mapper configuration YAML (instead of --preset)")
     p.add_argument(
         "--no-window",

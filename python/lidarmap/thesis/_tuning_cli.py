@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import List
 
 
-from ..config import MapperConfig
+from ..config import PRESETS, MapperConfig
 
 from ._tuning_evaluation import runs_from_log, runs_from_scenario
 from ._tuning_parameters import ODOMETRY_PARAMETERS, PARAMETERS
@@ -58,9 +58,7 @@ def add_tune_command(subparsers) -> None:
         "(thesis-a, thesis-b, office-loop, cluttered-room)",
     )
     p.add_argument("--out", required=True, help="where to write the tuned configuration (YAML)")
-    p.add_argument(
-        "--preset", default="default", choices=["default", "thesis"], help="base preset (default: %(default)s)"
-    )
+    p.add_argument("--preset", default="default", choices=PRESETS, help="base preset (default: %(default)s)")
     p.add_argument("--config", help="base configuration YAML (instead of --preset)")
     p.add_argument(
         "--seeds", type=_seed_list, default=[0], help="scenario seeds to tune on, comma-separated (default: 0)"

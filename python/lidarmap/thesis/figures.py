@@ -333,7 +333,7 @@ def _figures_arguments(p) -> None:
     p.add_argument("--no-tune", action="store_true", help="leave the tuned configuration out")
     p.add_argument("--tune-budget", type=float, default=30.0, help="tuning time per scenario, s (default: %(default)s)")
     p.add_argument("--tune-evals", type=int, default=60, help="tuning evaluations per scenario (default: %(default)s)")
-    from ..cli import add_image_options
+    from ..commands.options import add_image_options
 
     add_image_options(p)  # --size WxH of the single figures, --dpi of every PNG
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
