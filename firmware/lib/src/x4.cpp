@@ -43,8 +43,8 @@ uint16_t x4_checksum(const uint8_t* packet, size_t size) {
 size_t encode_x4_packet(uint8_t* out, size_t cap, bool zero, uint8_t scan_frequency_decihertz, uint16_t first_q6,
                         uint16_t last_q6, const uint16_t* distance_quarter_mm, size_t count) {
   const size_t size = kX4HeaderSize + 2 * count;
-  if (count == 0 || count > kX4MaxSamples || size > cap || scan_frequency_decihertz > kX4MaxScanDecihertz || first_q6 >= 360 * 64 ||
-      last_q6 >= 360 * 64)
+  if (count == 0 || count > kX4MaxSamples || size > cap || scan_frequency_decihertz > kX4MaxScanDecihertz ||
+      first_q6 >= 360 * 64 || last_q6 >= 360 * 64)
     return 0;
   out[0] = kX4HeaderByte0;
   out[1] = kX4HeaderByte1;
