@@ -5,13 +5,12 @@ the chunk framing shared by the writer and the reader, and the checks of a chunk
 from __future__ import annotations
 
 import gzip
+import json
 import os
 import struct
 import zlib
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Union
-
-import json
 
 import numpy as np
 

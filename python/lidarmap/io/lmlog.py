@@ -62,6 +62,7 @@ from ._lmlog_format import PathLike, is_lmlog  # noqa: F401  (public too, outsid
 from ._lmlog_read import read_log, salvaging
 from ._lmlog_write import LogWriter, write_log
 
-# The writer (_lmlog_write) and the reader (_lmlog_read) share only the record layout and
-# its checks (_lmlog_format); this module documents the format and gathers the public names.
+# The writer (_lmlog_write) and the reader (_lmlog_read) share the record layout
+# (_lmlog_format), which also holds the reader's checks of a chunk's content; this module
+# documents the format and gathers the public names.
 __all__ = ["FORMAT_VERSION", "LogFormatError", "LogWriter", "MAGIC", "read_log", "salvaging", "write_log"]
